@@ -16,3 +16,6 @@ pub mod ccd;
 pub mod certify;
 pub mod distance;
 pub mod grid;
+pub mod params;
+
+pub use params::{ContactParams, InitialIntersections};

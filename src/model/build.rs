@@ -31,6 +31,9 @@ pub struct MembraneParams {
     /// best-fit linear map, as a multiple of `s₀` (correspondence peridynamics has zero-energy
     /// modes without it; it vanishes for affine deformations and as the mesh is refined).
     pub stabilization: Real,
+    /// Coulomb friction coefficient μ of self-contact (between this membrane and any membrane;
+    /// a pair uses the larger of its two coefficients).
+    pub friction: Real,
 }
 
 impl Default for MembraneParams {
@@ -43,6 +46,7 @@ impl Default for MembraneParams {
             density: 0.2,
             clamp: StretchClamp::default(),
             stabilization: 0.5,
+            friction: 0.3,
         }
     }
 }
@@ -101,6 +105,12 @@ impl ModelBuilder {
                 return Err(Error::Model(format!("{name}: {key} must be > 0, got {v}")));
             }
         }
+        if !(params.friction.is_finite() && params.friction >= 0.0) {
+            return Err(Error::Model(format!(
+                "{name}: friction must be ≥ 0, got {}",
+                params.friction
+            )));
+        }
         if !(params.bending.is_finite() && params.bending >= 0.0) {
             return Err(Error::Model(format!(
                 "{name}: bending must be ≥ 0, got {}",
@@ -132,6 +142,7 @@ impl ModelBuilder {
             stabilization: params.stabilization,
             thickness: params.thickness,
             density: params.density,
+            friction: params.friction,
         });
         self.membrane_offsets.push(self.positions.len() as u32);
         self.membrane_triangle_offsets

@@ -40,6 +40,8 @@ pub struct MembraneConstants {
     pub density: Real,
     /// Hourglass control η (multiple of `s₀`).
     pub stabilization: Real,
+    /// Self-contact Coulomb friction coefficient μ.
+    pub friction: Real,
 }
 
 /// A set of vertices moved by a scripted rigid motion (a pin is a handle that does not move).

@@ -508,6 +508,9 @@ pub struct MembraneSpec {
     /// Hourglass control (multiple of `s₀`).
     #[serde(default = "default_stabilization")]
     pub stabilization: Real,
+    /// Self-contact Coulomb friction coefficient μ (a pair uses the larger of its two).
+    #[serde(default = "default_friction")]
+    pub friction: Real,
     /// Pins and scripted handles.
     #[serde(default, rename = "handle")]
     pub handles: Vec<HandleSpec>,
@@ -525,6 +528,10 @@ fn default_density() -> Real {
     MembraneParams::default().density
 }
 
+fn default_friction() -> Real {
+    MembraneParams::default().friction
+}
+
 fn default_stabilization() -> Real {
     MembraneParams::default().stabilization
 }
@@ -540,6 +547,7 @@ impl MembraneSpec {
             density: self.density,
             clamp: self.clamp,
             stabilization: self.stabilization,
+            friction: self.friction,
         }
     }
 }

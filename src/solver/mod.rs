@@ -23,6 +23,7 @@ pub mod fixed_point;
 pub mod kernels;
 mod local;
 
+use crate::contact::ContactParams;
 use crate::error::{Error, Result};
 use crate::math::{Real, Sym3, Vec3};
 use crate::model::{Model, State};
@@ -44,6 +45,8 @@ pub struct SolverParams {
     pub jacobi_sweeps: usize,
     /// Per-vertex step length of Eq. 30–32 (off: plain semi-implicit substitution).
     pub step_length: bool,
+    /// Self-contact (the local step of Algorithm 2).
+    pub contact: ContactParams,
 }
 
 impl Default for SolverParams {
@@ -54,6 +57,7 @@ impl Default for SolverParams {
             tolerance: 1e-5,
             jacobi_sweeps: 1,
             step_length: true,
+            contact: ContactParams::default(),
         }
     }
 }
@@ -79,7 +83,7 @@ impl SolverParams {
         if self.jacobi_sweeps == 0 {
             return Err("solver.jacobi_sweeps must be ≥ 1".into());
         }
-        Ok(())
+        self.contact.validate()
     }
 }
 
@@ -92,6 +96,34 @@ pub struct StepReport {
     pub residual: Real,
     /// Vertices in contact with an obstacle at the end of the step.
     pub obstacle_contacts: usize,
+    /// Self-contact pairs (vertex–triangle + edge–edge) active in the last local step.
+    pub contact_pairs: usize,
+    /// Vertices the final CCD pass had to clamp.
+    pub clamped_vertices: usize,
+    /// Where the step's time went [s].
+    pub timings: StepTimings,
+}
+
+/// Wall time of one step by phase [s] (sums over the step's iterations).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepTimings {
+    /// Global step (passes A–C, obstacles).
+    pub global: Real,
+    /// Broad phase (candidate pairs).
+    pub broad_phase: Real,
+    /// Continuous collision detection and clamping.
+    pub ccd: Real,
+    /// The barrier gradient descent of the local step, and friction.
+    pub local: Real,
+}
+
+impl std::ops::AddAssign for StepTimings {
+    fn add_assign(&mut self, o: Self) {
+        self.global += o.global;
+        self.broad_phase += o.broad_phase;
+        self.ccd += o.ccd;
+        self.local += o.local;
+    }
 }
 
 /// Vertices per parallel work item: large enough that rayon's splitting and the per-item
