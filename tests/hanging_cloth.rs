@@ -80,6 +80,7 @@ fn trace(
         tolerance: 1e-9,
         jacobi_sweeps: 1,
         step_length,
+        ..Default::default()
     };
     let mut solver = Solver::new(&model, params, &state);
     let mut t = Trace {
@@ -369,6 +370,7 @@ fn relax(model: &Model, state: &mut State, h: Real, max_steps: usize) -> Relaxed
         tolerance: 1e-10,
         jacobi_sweeps: 1,
         step_length: true,
+        ..Default::default()
     };
     let mut solver = Solver::new(model, params, &State::at_rest(model));
     let (mut previous_ke, mut iterations, mut steps) = (0.0, 0, 0);
