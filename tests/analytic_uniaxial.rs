@@ -110,6 +110,7 @@ fn relax(s: &Strip, h: Real, rel_tol: Real, max_steps: usize) -> Relaxed {
         tolerance: 1e-9,
         jacobi_sweeps: 1,
         step_length: true,
+        ..Default::default()
     };
     let mut solver = Solver::new(model, params, &state);
     let mut previous_ke = 0.0;
