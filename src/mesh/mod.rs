@@ -279,9 +279,38 @@ fn check_orientation(edges: &[EdgeUse], source: &str) -> Result<(), MeshError> {
     }
 }
 
+/// Meshes shipped inside the binary, loadable as `builtin:NAME` (see [`load`]).
+/// Provenance: `assets/meshes/README.md`.
+pub const BUILTIN_MESHES: &[(&str, &str)] =
+    &[("spot", include_str!("../../assets/meshes/spot.obj"))];
+
+/// The prefix of a built-in mesh name in a scene's `path` (`builtin:spot`).
+pub const BUILTIN_PREFIX: &str = "builtin:";
+
 /// Reads a mesh file, choosing the format by extension (`.obj` or `.ply`, any case), and
-/// validates it with the path as source.
+/// validates it with the path as source. A path `builtin:NAME` names a mesh shipped in the
+/// binary ([`BUILTIN_MESHES`]), so built-in scenes work from an installed binary.
 pub fn load(path: &Path) -> Result<TriMesh, MeshError> {
+    let text = path.to_string_lossy();
+    if let Some(name) = text.strip_prefix(BUILTIN_PREFIX) {
+        let source = text.to_string();
+        let Some((_, obj)) = BUILTIN_MESHES.iter().find(|(n, _)| *n == name) else {
+            let known: Vec<&str> = BUILTIN_MESHES.iter().map(|(n, _)| *n).collect();
+            return Err(MeshError::Io {
+                source,
+                error: std::io::Error::new(
+                    std::io::ErrorKind::NotFound,
+                    format!(
+                        "no built-in mesh named {name:?} (known: {})",
+                        known.join(", ")
+                    ),
+                ),
+            });
+        };
+        let mesh = obj::parse_obj(obj, &source)?;
+        mesh.validate(&source)?;
+        return Ok(mesh);
+    }
     let extension = path
         .extension()
         .map(|e| e.to_string_lossy().to_ascii_lowercase())
@@ -322,6 +351,14 @@ mod tests {
             ],
             triangles: vec![[0, 1, 2], [0, 2, 3]],
         }
+    }
+
+    #[test]
+    fn builtin_spot_loads_and_unknown_names_are_errors() {
+        let spot = load(Path::new("builtin:spot")).unwrap();
+        assert_eq!((spot.vertex_count(), spot.triangle_count()), (2930, 5856));
+        let e = load(Path::new("builtin:nope")).unwrap_err().to_string();
+        assert!(e.contains("nope") && e.contains("spot"), "{e}");
     }
 
     #[test]

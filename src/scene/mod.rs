@@ -213,11 +213,12 @@ impl LoadedScene {
         let label = format!("membrane {m}");
         let mesh = match &spec.mesh {
             MeshSource::File { path } => {
-                let full = if Path::new(path).is_absolute() {
-                    PathBuf::from(path)
-                } else {
-                    self.base_dir.join(path)
-                };
+                let full =
+                    if Path::new(path).is_absolute() || path.starts_with(mesh::BUILTIN_PREFIX) {
+                        PathBuf::from(path)
+                    } else {
+                        self.base_dir.join(path)
+                    };
                 let mut mesh = mesh::load(&full)?;
                 mesh.remove_unreferenced_vertices();
                 mesh
