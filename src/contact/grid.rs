@@ -159,8 +159,11 @@ fn pairs_where(
             for (a, &(_, i)) in run.iter().enumerate() {
                 for &(_, j) in &run[a + 1..] {
                     let (i, j) = (i.min(j), i.max(j));
+                    if !keep(i, j) {
+                        continue;
+                    }
                     let (bi, bj) = (&boxes[i as usize], &boxes[j as usize]);
-                    if bi.overlaps(bj) && key(cell_of(bi.min.max(bj.min))) == here && keep(i, j) {
+                    if bi.overlaps(bj) && key(cell_of(bi.min.max(bj.min))) == here {
                         found.push((i, j));
                     }
                 }

@@ -12,10 +12,14 @@
 //! Everything here is a plain function over slices or small arrays: no allocation in the
 //! per-pair functions, no IO, no printing.
 
+pub mod barrier;
 pub mod ccd;
 pub mod certify;
+pub mod clamp;
 pub mod distance;
 pub mod grid;
+pub mod local_step;
+pub mod pairs;
 pub mod params;
 
 pub use params::{ContactParams, InitialIntersections};

@@ -55,7 +55,7 @@ impl Default for ContactParams {
             frequency: 1,
             iterations: 4,
             toi_threshold: 0.0,
-            margin: 1.0,
+            margin: 0.25,
             initial_intersections: InitialIntersections::Error,
         }
     }

@@ -22,6 +22,7 @@
 pub mod fixed_point;
 pub mod kernels;
 mod local;
+pub mod self_contact;
 
 use crate::contact::ContactParams;
 use crate::error::{Error, Result};
@@ -29,7 +30,9 @@ use crate::math::{Real, Sym3, Vec3};
 use crate::model::{Model, State};
 use kernels::{NeighborTerms, VertexTerms};
 use rayon::prelude::*;
+use self_contact::SelfContact;
 use serde::{Deserialize, Serialize};
+use std::time::Instant;
 
 /// Settings of the global solver.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -150,6 +153,9 @@ pub struct Solver {
     inverse_diagonal: Vec<Sym3>,
     product: Vec<Vec3>,
     contacts: Vec<local::ObstacleContact>,
+    /// Self-contact (None when disabled), and the iterate before the current iteration.
+    self_contact: Option<SelfContact>,
+    previous: Vec<Vec3>,
     /// Records the incremental potential after each iteration when set (tests, Fig. 4).
     pub potential_trace: Option<Vec<Real>>,
 }
@@ -171,6 +177,8 @@ impl Solver {
             inverse_diagonal: Vec::new(),
             product: Vec::new(),
             contacts: vec![local::ObstacleContact::default(); n],
+            self_contact: SelfContact::new(model, &params.contact),
+            previous: Vec::new(),
             potential_trace: None,
         }
     }
@@ -179,12 +187,32 @@ impl Solver {
     pub fn step(&mut self, model: &Model, state: &mut State) -> Result<StepReport> {
         let h = self.params.time_step;
         let t1 = state.time + h;
+        let clock = Instant::now();
         self.begin_step(model, state);
+        let mut timings = StepTimings::default();
+        let begin = clock.elapsed().as_secs_f64();
 
         let mut report = StepReport::default();
+        let frequency = self.params.contact.frequency;
+        if self.self_contact.is_some() && self.previous.len() != self.iterate.len() {
+            self.previous = vec![Vec3::ZERO; self.iterate.len()];
+        }
         for k in 0..self.params.max_iterations {
-            let moved = self.global_iteration(model);
+            let clock = Instant::now();
+            if self.self_contact.is_some() {
+                self.previous.copy_from_slice(&self.iterate);
+            }
+            let mut moved = self.global_iteration(model);
             local::project_obstacles(model, &mut self.iterate, &mut self.contacts, t1);
+            timings.global += clock.elapsed().as_secs_f64();
+            if let Some(contact) = self.self_contact.as_mut() {
+                if (k + 1) % frequency == 0 && moved.is_finite() {
+                    contact.local_step(model, &mut self.iterate);
+                }
+                // the change of the iterate over the whole iteration (the local step may undo
+                // the global step's move into a resting contact)
+                moved = max_change(&self.previous, &self.iterate);
+            }
             self.trace_potential(model);
             report.iterations = k + 1;
             report.residual = moved;
@@ -195,6 +223,7 @@ impl Solver {
                 break;
             }
         }
+        let clock = Instant::now();
         report.obstacle_contacts = local::apply_friction(
             model,
             &state.positions,
@@ -204,8 +233,15 @@ impl Solver {
             state.time,
             t1,
         );
+        timings.local += clock.elapsed().as_secs_f64();
         if self.iterate.iter().any(|p| !p.is_finite()) {
             return Err(self.divergence(model, state.time));
+        }
+        if let Some(contact) = self.self_contact.as_mut() {
+            contact.apply_friction(model, &state.positions, &mut self.iterate);
+            report.clamped_vertices = contact.finish_step(model, &mut self.iterate);
+            report.contact_pairs = contact.active_pairs;
+            timings += contact.timings;
         }
         let inv_h = 1.0 / h;
         state
@@ -215,6 +251,8 @@ impl Solver {
             .for_each(|(v, (y1, y0))| *v = (*y1 - *y0) * inv_h);
         state.positions.copy_from_slice(&self.iterate);
         state.time = t1;
+        timings.global += begin;
+        report.timings = timings;
         Ok(report)
     }
 
@@ -224,7 +262,15 @@ impl Solver {
         self.predict(model, state, t1);
         self.iterate.copy_from_slice(&self.predicted);
         local::project_obstacles(model, &mut self.iterate, &mut self.contacts, t1);
+        if let Some(contact) = self.self_contact.as_mut() {
+            contact.begin_step(model, &state.positions, &self.predicted);
+        }
         self.trace_potential(model);
+    }
+
+    /// The self-contact state (None when disabled).
+    pub fn self_contact(&self) -> Option<&SelfContact> {
+        self.self_contact.as_ref()
     }
 
     /// The current iterate `yᵏ`.
@@ -455,6 +501,18 @@ impl Solver {
             rest.x, rest.y, rest.z, self.iterate[bad], terms[bad].max_stretch
         ))
     }
+}
+
+/// `max_i |b_i − a_i|`, NaN-propagating.
+fn max_change(a: &[Vec3], b: &[Vec3]) -> Real {
+    a.par_chunks(CHUNK)
+        .zip(b.par_chunks(CHUNK))
+        .map(|(a, b)| {
+            a.iter()
+                .zip(b)
+                .fold(0.0, |m, (p, q)| max_or_nan(m, (*q - *p).length()))
+        })
+        .reduce(|| 0.0, max_or_nan)
 }
 
 /// `max` that propagates NaN (so a non-finite update is caught in the iteration it appears).

@@ -27,13 +27,43 @@ pub use point_triangle::{point_triangle_distance, PointTriangleDistance, PointTr
 
 use crate::math::{Real, Vec3};
 
-/// `a·b − c·d` with Kahan's FMA trick: the result is within about 1.5 ulp of the exact value
-/// for any floating-point inputs (no catastrophic cancellation).
+/// `a·b − c·d` accurate to about 1.5 ulp of the exact value for any finite inputs (no
+/// catastrophic cancellation): Kahan's FMA algorithm where the target has FMA, otherwise the
+/// same error-free transformation with Dekker's two-product (a software `fma` call costs more
+/// than the whole distance it serves).
 #[inline]
 pub fn diff_of_products(a: Real, b: Real, c: Real, d: Real) -> Real {
-    let cd = c * d;
-    let rounding = (-c).mul_add(d, cd);
-    a.mul_add(b, -cd) + rounding
+    #[cfg(target_feature = "fma")]
+    {
+        let cd = c * d;
+        let rounding = (-c).mul_add(d, cd);
+        a.mul_add(b, -cd) + rounding
+    }
+    #[cfg(not(target_feature = "fma"))]
+    {
+        let (ab, ab_error) = two_product(a, b);
+        let (cd, cd_error) = two_product(c, d);
+        (ab - cd) + (ab_error - cd_error)
+    }
+}
+
+/// Dekker's two-product: `(p, e)` with `p = fl(a·b)` and `p + e = a·b` exactly (barring
+/// overflow and underflow), by Veltkamp splitting.
+#[cfg(not(target_feature = "fma"))]
+#[inline]
+fn two_product(a: Real, b: Real) -> (Real, Real) {
+    #[inline]
+    fn split(x: Real) -> (Real, Real) {
+        const FACTOR: Real = 134_217_729.0; // 2²⁷ + 1
+        let c = FACTOR * x;
+        let high = c - (c - x);
+        (high, x - high)
+    }
+    let p = a * b;
+    let (ah, al) = split(a);
+    let (bh, bl) = split(b);
+    let e = ((ah * bh - p) + ah * bl + al * bh) + al * bl;
+    (p, e)
 }
 
 /// Cross product `u × v` whose every component is accurate to about 1.5 ulp of its own

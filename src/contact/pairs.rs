@@ -1,0 +1,370 @@
+//! Contact primitives and the solver's broad phase: deduplicated vertex–triangle and edge–edge
+//! candidate pairs over trajectory boxes.
+//!
+//! Every pair appears once (the authors loop over triangle pairs and count each primitive pair
+//! several times, method notes §4), pairs that share a vertex are excluded, and the pairs come
+//! out sorted, so nothing depends on the thread count.
+//!
+//! **Margin and re-query.** The query takes one box per vertex, holding every position the
+//! vertex will be tested at (step start, predictor, current iterate) grown by a margin. A
+//! vertex–triangle pair is a candidate when the vertex's box, grown by the largest barrier
+//! reach `R`, overlaps the union of the triangle's vertex boxes; edges likewise with `R/2` on
+//! each side. If no vertex leaves its box, the primitives of a pair that is not a candidate
+//! stay farther apart than `R` for every position inside the boxes — along every trajectory
+//! between them too, since a box is convex. So the candidate list stays valid until a vertex
+//! leaves its box ([`ContactTopology::boxes_hold`]), and only then is re-queried. (With a
+//! uniform grid there is nothing to refit: keeping the list while the boxes hold is cheaper
+//! than a refit would be.)
+
+use crate::contact::barrier::Barrier;
+use crate::contact::ccd::{edge_edge_ccd, point_triangle_ccd, AccdOptions};
+use crate::contact::certify::unique_edges;
+use crate::contact::distance::{edge_edge_distance, point_triangle_distance};
+use crate::contact::grid::{default_cell_size, overlapping_pairs, overlapping_pairs_between, Aabb};
+use crate::math::{Real, Vec3};
+use crate::model::Model;
+use rayon::prelude::*;
+
+/// Vertex–triangle or edge–edge.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PairKind {
+    /// `[p, t0, t1, t2]`.
+    VertexTriangle,
+    /// `[a0, a1, b0, b1]`.
+    EdgeEdge,
+}
+
+/// One candidate pair with its barrier constants.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ContactPair {
+    /// Which primitives.
+    pub kind: PairKind,
+    /// The four vertices (see [`PairKind`]).
+    pub vertices: [u32; 4],
+    /// The pair's barrier (thickness: mean of the two membranes', reduced for primitives of one
+    /// membrane that are close at rest, see [`ContactTopology::candidates`]).
+    pub barrier: Barrier,
+    /// Coulomb friction coefficient (the larger of the two membranes').
+    pub friction: Real,
+}
+
+/// Distance, closest-point coefficients and normal of a pair at some positions.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PairGeometry {
+    /// Distance [m].
+    pub distance: Real,
+    /// `c_k` with `r = Σ c_k x_k` the offset between the closest points (`p − q`).
+    pub coefficients: [Real; 4],
+    /// `r / |r|` (zero at distance 0). `∂d/∂x_k = c_k n`.
+    pub normal: Vec3,
+}
+
+impl ContactPair {
+    /// The pair's four positions.
+    #[inline]
+    pub fn gather(&self, x: &[Vec3]) -> [Vec3; 4] {
+        self.vertices.map(|v| x[v as usize])
+    }
+
+    /// Exact distance and closest points (`contact::distance`).
+    #[inline]
+    pub fn geometry(&self, x: &[Vec3]) -> PairGeometry {
+        let [a, b, c, d] = self.gather(x);
+        let (sq, coefficients, offset) = match self.kind {
+            PairKind::VertexTriangle => {
+                let r = point_triangle_distance(a, b, c, d);
+                let [w0, w1, w2] = r.weights;
+                (r.sq_distance, [1.0, -w0, -w1, -w2], r.offset)
+            }
+            PairKind::EdgeEdge => {
+                let r = edge_edge_distance(a, b, c, d);
+                let [s, t] = r.params;
+                (r.sq_distance, [1.0 - s, s, t - 1.0, -t], r.offset)
+            }
+        };
+        let distance = sq.sqrt();
+        let normal = if distance > 0.0 {
+            offset / distance
+        } else {
+            Vec3::ZERO
+        };
+        PairGeometry {
+            distance,
+            coefficients,
+            normal,
+        }
+    }
+
+    /// Distance only.
+    #[inline]
+    pub fn distance(&self, x: &[Vec3]) -> Real {
+        let [a, b, c, d] = self.gather(x);
+        match self.kind {
+            PairKind::VertexTriangle => point_triangle_distance(a, b, c, d).sq_distance.sqrt(),
+            PairKind::EdgeEdge => edge_edge_distance(a, b, c, d).sq_distance.sqrt(),
+        }
+    }
+
+    /// Additive CCD from `start` to `end` with minimum separation `xi` (`None`: no contact on
+    /// the whole of [0, 1]).
+    #[inline]
+    pub fn time_of_impact(
+        &self,
+        start: &[Vec3],
+        end: &[Vec3],
+        xi: Real,
+        options: &AccdOptions,
+    ) -> Option<Real> {
+        let (s, e) = (self.gather(start), self.gather(end));
+        match self.kind {
+            PairKind::VertexTriangle => point_triangle_ccd(s, e, xi, options),
+            PairKind::EdgeEdge => edge_edge_ccd(s, e, xi, options),
+        }
+    }
+
+    /// The box of the pair's positions `x`, both primitives together.
+    #[inline]
+    pub fn boxes(&self, x: &[Vec3]) -> (Aabb, Aabb) {
+        let p = self.gather(x);
+        match self.kind {
+            PairKind::VertexTriangle => (Aabb::of_points(&p[..1]), Aabb::of_points(&p[1..])),
+            PairKind::EdgeEdge => (Aabb::of_points(&p[..2]), Aabb::of_points(&p[2..])),
+        }
+    }
+}
+
+/// The contact primitives of a model (all membranes together) and the barrier constants.
+#[derive(Clone, Debug)]
+pub struct ContactTopology {
+    /// Triangles (global vertex ids).
+    pub triangles: Vec<[u32; 3]>,
+    /// Unique edges `[low, high]`.
+    pub edges: Vec<[u32; 2]>,
+    /// Vertices used by some triangle.
+    pub vertices: Vec<u32>,
+    /// Per membrane: thickness ξ, friction μ.
+    membrane_thickness: Vec<Real>,
+    membrane_friction: Vec<Real>,
+    membrane_of: Vec<u32>,
+    /// Barrier support as a multiple of ξ, and ε.
+    support_factor: Real,
+    separation: Real,
+    /// The largest reach `ξ + d̂` of any pair [m].
+    pub max_reach: Real,
+}
+
+impl ContactTopology {
+    /// The primitives of `model`, with `d̂ = support_factor × ξ` and Eq. 51's ε.
+    pub fn new(model: &Model, support_factor: Real, separation: Real) -> Self {
+        let triangles = model.triangles.clone();
+        let edges = unique_edges(&triangles);
+        let mut vertices: Vec<u32> = triangles.iter().flatten().copied().collect();
+        vertices.sort_unstable();
+        vertices.dedup();
+        let membrane_thickness: Vec<Real> = model.membranes.iter().map(|m| m.thickness).collect();
+        let max_thickness = membrane_thickness.iter().copied().fold(0.0, Real::max);
+        ContactTopology {
+            triangles,
+            edges,
+            vertices,
+            membrane_friction: model.membranes.iter().map(|m| m.friction).collect(),
+            membrane_thickness,
+            membrane_of: model.membrane_of.clone(),
+            support_factor,
+            separation,
+            max_reach: max_thickness * (1.0 + support_factor),
+        }
+    }
+
+    /// The barrier of a pair of primitives of membranes `a` and `b`.
+    fn barrier(&self, a: u32, b: u32) -> Barrier {
+        let xi = 0.5 * (self.membrane_thickness[a as usize] + self.membrane_thickness[b as usize]);
+        Barrier {
+            thickness: xi,
+            support: self.support_factor * xi,
+            separation: self.separation,
+        }
+    }
+
+    /// Whether every vertex position of `x` lies in its query box.
+    pub fn boxes_hold(&self, boxes: &[Aabb], x: &[Vec3]) -> bool {
+        self.vertices.par_iter().all(|&v| {
+            let (b, p) = (&boxes[v as usize], x[v as usize]);
+            b.min.cmple(p).all() && p.cmple(b.max).all()
+        })
+    }
+
+    /// The candidate pairs for the per-vertex boxes `boxes` (indexed by vertex id; see the
+    /// module docs), sorted: vertex–triangle pairs, then edge–edge pairs.
+    ///
+    /// Two primitives of one membrane closer at rest than twice their reach would feel the
+    /// barrier in the rest state (a fine mesh with a large d̂); their thickness and support
+    /// are scaled down so that the reach is half the rest distance.
+    pub fn candidates(&self, boxes: &[Aabb], rest: &[Vec3]) -> Vec<ContactPair> {
+        let r = self.max_reach;
+        let union = |vs: &[u32]| {
+            vs.iter().fold(boxes[vs[0] as usize], |b, &v| {
+                let o = boxes[v as usize];
+                Aabb {
+                    min: b.min.min(o.min),
+                    max: b.max.max(o.max),
+                }
+            })
+        };
+        let tri_boxes: Vec<Aabb> = self.triangles.par_iter().map(|t| union(t)).collect();
+        let vertex_boxes: Vec<Aabb> = self
+            .vertices
+            .par_iter()
+            .map(|&v| boxes[v as usize].inflated(r))
+            .collect();
+        let edge_boxes: Vec<Aabb> = self
+            .edges
+            .par_iter()
+            .map(|e| union(e).inflated(0.5 * r))
+            .collect();
+        let cell = default_cell_size(&tri_boxes).max(r);
+        let vt = overlapping_pairs_between(&vertex_boxes, &tri_boxes, cell);
+        let ee = overlapping_pairs(&edge_boxes, cell);
+        let membrane = |v: u32| self.membrane_of[v as usize];
+        let make = |kind: PairKind, vertices: [u32; 4]| -> ContactPair {
+            let (ma, mb) = (membrane(vertices[0]), membrane(vertices[3]));
+            let mut barrier = self.barrier(ma, mb);
+            let friction =
+                self.membrane_friction[ma as usize].max(self.membrane_friction[mb as usize]);
+            let mut pair = ContactPair {
+                kind,
+                vertices,
+                barrier,
+                friction,
+            };
+            if ma == mb {
+                let rest_distance = pair.distance(rest);
+                let limit = 0.5 * rest_distance;
+                if barrier.reach() > limit {
+                    let scale = limit / barrier.reach();
+                    barrier.thickness *= scale;
+                    barrier.support *= scale;
+                    pair.barrier = barrier;
+                }
+            }
+            pair
+        };
+        let mut pairs: Vec<ContactPair> = vt
+            .into_par_iter()
+            .filter_map(|(v, t)| {
+                let (v, t) = (self.vertices[v as usize], self.triangles[t as usize]);
+                (!t.contains(&v)).then(|| make(PairKind::VertexTriangle, [v, t[0], t[1], t[2]]))
+            })
+            .collect();
+        pairs.extend(
+            ee.into_par_iter()
+                .filter_map(|(i, j)| {
+                    let (a, b) = (self.edges[i as usize], self.edges[j as usize]);
+                    let shared = a.iter().any(|v| b.contains(v));
+                    (!shared).then(|| make(PairKind::EdgeEdge, [a[0], a[1], b[0], b[1]]))
+                })
+                .collect::<Vec<_>>(),
+        );
+        // a primitive pair that is degenerate at rest (zero rest distance) gets no barrier
+        pairs.retain(|p| p.barrier.thickness > 0.0);
+        pairs
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{MembraneParams, ModelBuilder};
+
+    fn two_sheets(gap: Real) -> Model {
+        let mut b = ModelBuilder::default();
+        let sheet = crate::mesh::generators::rectangle_grid(0.1, 0.1, 5, 5);
+        let params = MembraneParams::default();
+        b.add_membrane(&sheet, &params).unwrap();
+        b.add_membrane(&sheet.translated(Vec3::new(0.0, gap, 0.0)), &params)
+            .unwrap();
+        b.build().unwrap()
+    }
+
+    /// Brute force: every non-adjacent pair whose primitive boxes come within the reach.
+    fn brute(topo: &ContactTopology, boxes: &[Aabb]) -> usize {
+        let r = topo.max_reach;
+        let union = |vs: &[u32]| {
+            let pts: Vec<Vec3> = vs
+                .iter()
+                .flat_map(|&v| [boxes[v as usize].min, boxes[v as usize].max])
+                .collect();
+            Aabb::of_points(&pts)
+        };
+        let mut n = 0;
+        for &v in &topo.vertices {
+            for t in &topo.triangles {
+                if !t.contains(&v) && union(&[v]).inflated(r).overlaps(&union(t)) {
+                    n += 1;
+                }
+            }
+        }
+        for (i, a) in topo.edges.iter().enumerate() {
+            for b in &topo.edges[i + 1..] {
+                if !a.iter().any(|v| b.contains(v))
+                    && union(a)
+                        .inflated(0.5 * r)
+                        .overlaps(&union(b).inflated(0.5 * r))
+                {
+                    n += 1;
+                }
+            }
+        }
+        n
+    }
+
+    #[test]
+    fn candidates_are_unique_non_adjacent_and_match_brute_force() {
+        let model = two_sheets(0.004);
+        let topo = ContactTopology::new(&model, 4.0, 0.1);
+        let boxes: Vec<Aabb> = model
+            .rest_positions
+            .iter()
+            .map(|&p| Aabb::of_points(&[p]).inflated(1e-3))
+            .collect();
+        let pairs = topo.candidates(&boxes, &model.rest_positions);
+        assert_eq!(pairs.len(), brute(&topo, &boxes));
+        let mut keys: Vec<_> = pairs.iter().map(|p| (p.kind as u8, p.vertices)).collect();
+        keys.sort_unstable();
+        keys.dedup();
+        assert_eq!(keys.len(), pairs.len(), "a pair is listed twice");
+        for p in &pairs {
+            let v = p.vertices;
+            let shared = match p.kind {
+                PairKind::VertexTriangle => v[1..].contains(&v[0]),
+                PairKind::EdgeEdge => v[..2].iter().any(|a| v[2..].contains(a)),
+            };
+            assert!(!shared, "{p:?}");
+            // within one sheet, nothing feels the barrier at rest
+            if (v[0] < 25) == (v[3] < 25) {
+                assert!(p.distance(&model.rest_positions) >= p.barrier.reach() * (1.0 - 1e-12));
+            }
+        }
+        // the two sheets (4 mm apart, reach 7.5 mm) see each other
+        assert!(pairs
+            .iter()
+            .any(|p| p.vertices[0] < 25 && p.vertices[3] >= 25));
+    }
+
+    #[test]
+    fn moving_outside_a_box_is_noticed() {
+        let model = two_sheets(0.02);
+        let topo = ContactTopology::new(&model, 4.0, 0.1);
+        let boxes: Vec<Aabb> = model
+            .rest_positions
+            .iter()
+            .map(|&p| Aabb::of_points(&[p]).inflated(1e-3))
+            .collect();
+        let mut x = model.rest_positions.clone();
+        assert!(topo.boxes_hold(&boxes, &x));
+        x[7].y += 0.9e-3;
+        assert!(topo.boxes_hold(&boxes, &x));
+        x[7].y += 0.2e-3;
+        assert!(!topo.boxes_hold(&boxes, &x));
+    }
+}

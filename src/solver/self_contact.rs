@@ -1,0 +1,420 @@
+//! Self-contact in the time step: the local step of Algorithm 2 around the global iterations,
+//! its broad phase, lagged friction, and the final CCD pass.
+//!
+//! Invariant: `safe` is always an intersection-free configuration reached from the step's start
+//! by certified moves. Each local step
+//! 1. clamps the global iterate to its time of impact from `safe` (Alg. 2 lines 4–18) — so the
+//!    barrier never sees a pair that has already passed through each other;
+//! 2. runs the barrier descent (Eq. 47–53) from there, on the pairs that can come within reach;
+//! 3. clamps the result again from the configuration of 1 and records it as `safe`.
+//!
+//! The final pass clamps the step's result from the last `safe` configuration with no threshold,
+//! so every frame is intersection-free whatever the iteration count, frequency or threshold.
+
+use crate::contact::clamp::{clamp_to_time_of_impact, ClampOutcome};
+use crate::contact::grid::Aabb;
+use crate::contact::local_step::{barrier_descent, DescentScratch};
+use crate::contact::pairs::{ContactPair, ContactTopology, PairKind};
+use crate::contact::ContactParams;
+use crate::math::{Real, Vec3};
+use crate::model::Model;
+use rayon::prelude::*;
+use std::time::Instant;
+
+use super::StepTimings;
+
+/// State of self-contact across a step (module docs).
+pub struct SelfContact {
+    params: ContactParams,
+    topology: ContactTopology,
+    /// Per-vertex query boxes of the current candidate list.
+    boxes: Vec<Aabb>,
+    /// Candidate pairs (valid while every vertex stays in its box).
+    pairs: Vec<ContactPair>,
+    /// The last certified configuration.
+    safe: Vec<Vec3>,
+    /// Distance bounds (module docs): per pair, its distance at `safe` when last measured and
+    /// the sum of its vertices' `drift` then; per vertex, the path length `safe` has moved.
+    clearance: Vec<Real>,
+    drift_at_clearance: Vec<Real>,
+    drift: Vec<Real>,
+    /// Per vertex: `drift` + distance from `safe` to the proposal being filtered.
+    reach_bound: Vec<Real>,
+    /// `G`: at the last full filter, the smallest `bound − (reach + slack)` over all pairs;
+    /// and the largest path length of any vertex of `safe` since then. While
+    /// `G > 2 (since + max motion)` no pair can be within reach: the filters are skipped.
+    global_slack: Real,
+    drift_since_slack: Real,
+    /// How far the descent can move a pair's primitives towards each other [m].
+    slack: Real,
+    /// The global iterate before the local step (the quadratic term's centre).
+    target: Vec<Vec3>,
+    near: Vec<ContactPair>,
+    descent: DescentScratch,
+    /// Phase times of the current step.
+    pub timings: StepTimings,
+    /// Pairs within reach after the last local step.
+    pub active_pairs: usize,
+    /// Candidate queries run in this step.
+    pub queries: usize,
+}
+
+/// Vertices per parallel work item of the per-vertex passes.
+const CHUNK: usize = 1024;
+
+/// The largest membrane thickness [m].
+fn max_thickness(model: &Model) -> Real {
+    model
+        .membranes
+        .iter()
+        .map(|m| m.thickness)
+        .fold(0.0, Real::max)
+}
+
+/// `Σ_k values[v_k]` over the pair's four vertices.
+#[inline]
+fn drift_of(p: &ContactPair, values: &[Real]) -> Real {
+    p.vertices.iter().map(|&v| values[v as usize]).sum()
+}
+
+impl SelfContact {
+    /// Self-contact for `model`, or `None` when disabled or there are no triangles.
+    pub fn new(model: &Model, params: &ContactParams) -> Option<Self> {
+        if !params.enabled || model.triangles.is_empty() {
+            return None;
+        }
+        let n = model.vertex_count();
+        Some(SelfContact {
+            params: *params,
+            topology: ContactTopology::new(model, params.barrier_support, params.separation),
+            boxes: vec![
+                Aabb {
+                    min: Vec3::ZERO,
+                    max: Vec3::ZERO
+                };
+                n
+            ],
+            pairs: Vec::new(),
+            safe: vec![Vec3::ZERO; n],
+            clearance: Vec::new(),
+            drift_at_clearance: Vec::new(),
+            drift: vec![0.0; n],
+            reach_bound: vec![0.0; n],
+            global_slack: Real::NEG_INFINITY,
+            drift_since_slack: 0.0,
+            slack: 2.0 * params.iterations as Real * params.separation * max_thickness(model),
+            target: vec![Vec3::ZERO; n],
+            near: Vec::new(),
+            descent: DescentScratch::default(),
+            timings: StepTimings::default(),
+            active_pairs: 0,
+            queries: 0,
+        })
+    }
+
+    /// The candidate pairs of the current broad phase.
+    pub fn candidates(&self) -> &[ContactPair] {
+        &self.pairs
+    }
+
+    /// Starts a step from the intersection-free `start`. The candidate list is kept when the
+    /// step start and the predictor lie in the boxes it was queried with (otherwise new boxes
+    /// cover both).
+    pub fn begin_step(&mut self, model: &Model, start: &[Vec3], predicted: &[Vec3]) {
+        self.timings = StepTimings::default();
+        self.queries = 0;
+        self.certify(start);
+        let clock = Instant::now();
+        let hold = !self.pairs.is_empty()
+            && self.topology.boxes_hold(&self.boxes, start)
+            && self.topology.boxes_hold(&self.boxes, predicted);
+        self.timings.broad_phase += clock.elapsed().as_secs_f64();
+        if !hold {
+            self.query(model, &[start, predicted]);
+        }
+    }
+
+    /// Re-queries the candidates if a position of `x` (or of `safe`) left its box.
+    fn ensure_boxes(&mut self, model: &Model, x: &[Vec3]) {
+        let clock = Instant::now();
+        let hold = self.topology.boxes_hold(&self.boxes, x);
+        self.timings.broad_phase += clock.elapsed().as_secs_f64();
+        if !hold {
+            let safe = std::mem::take(&mut self.safe);
+            self.query(model, &[&safe, x]);
+            self.safe = safe;
+        }
+    }
+
+    /// New boxes around `sets` grown by the margin, and their candidate pairs.
+    fn query(&mut self, model: &Model, sets: &[&[Vec3]]) {
+        let clock = Instant::now();
+        let margin = self.params.margin * self.topology.max_reach;
+        self.boxes.par_iter_mut().enumerate().for_each(|(v, b)| {
+            let mut min = sets[0][v];
+            let mut max = min;
+            for s in &sets[1..] {
+                min = min.min(s[v]);
+                max = max.max(s[v]);
+            }
+            *b = Aabb { min, max }.inflated(margin);
+        });
+        let mut pairs = self.topology.candidates(&self.boxes, &model.rest_positions);
+        // prune pairs that cannot come within reach while their vertices stay in their boxes:
+        // the distance changes by at most the largest move inside a box of either primitive
+        let (safe, boxes) = (&self.safe, &self.boxes);
+        let largest_move = |v: u32| {
+            let (p, b) = (safe[v as usize], &boxes[v as usize]);
+            (p - b.min).max(b.max - p).length()
+        };
+        let slack = self.slack;
+        let distances: Vec<Real> = pairs.par_iter().map(|p| p.distance(safe)).collect();
+        let keep: Vec<bool> = pairs
+            .par_iter()
+            .zip(&distances)
+            .map(|(p, &d)| {
+                let split = if p.kind == PairKind::VertexTriangle {
+                    1
+                } else {
+                    2
+                };
+                let (a, b) = p.vertices.split_at(split);
+                let reach_a = a.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
+                let reach_b = b.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
+                d - reach_a - reach_b <= p.barrier.reach() + slack
+            })
+            .collect();
+        let mut k = 0;
+        pairs.retain(|_| {
+            k += 1;
+            keep[k - 1]
+        });
+        self.pairs = pairs;
+        let drift = &self.drift;
+        self.clearance = distances
+            .iter()
+            .zip(&keep)
+            .filter(|(_, &k)| k)
+            .map(|(&d, _)| d)
+            .collect();
+        self.drift_at_clearance = self.pairs.par_iter().map(|p| drift_of(p, drift)).collect();
+        self.global_slack = Real::NEG_INFINITY;
+        self.queries += 1;
+        self.timings.broad_phase += clock.elapsed().as_secs_f64();
+    }
+
+    /// The pairs that may come within `distance(pair)` of each other anywhere on the segments
+    /// from `safe` to `y`: those whose distance lower bound (module docs) is not above it. Pairs
+    /// that fail on the bound alone are measured at `safe` (refreshing their bound) and tested
+    /// again.
+    fn pairs_within(
+        &mut self,
+        y: &[Vec3],
+        distance: impl Fn(&ContactPair) -> Real + Sync,
+    ) -> Vec<u32> {
+        let (safe, drift) = (&self.safe, &self.drift);
+        let max_motion = self
+            .reach_bound
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, out)| {
+                let mut largest: Real = 0.0;
+                for (k, r) in out.iter_mut().enumerate() {
+                    let v = c * CHUNK + k;
+                    let motion = (y[v] - safe[v]).length();
+                    *r = drift[v] + motion;
+                    largest = largest.max(motion);
+                }
+                largest
+            })
+            .reduce(|| 0.0, Real::max);
+        if self.global_slack > 2.0 * (self.drift_since_slack + max_motion) {
+            return Vec::new(); // nothing within reach anywhere (see `global_slack`)
+        }
+        let (pairs, bound) = (&self.pairs, &self.reach_bound);
+        let (clearance, at) = (&self.clearance, &self.drift_at_clearance);
+        let suspects: Vec<u32> = (0..pairs.len() as u32)
+            .into_par_iter()
+            .filter(|&i| {
+                let i = i as usize;
+                clearance[i] + at[i] - drift_of(&pairs[i], bound) <= distance(&pairs[i])
+            })
+            .collect();
+        // measure the suspects at `safe`: a fresh, tighter bound
+        let measured: Vec<(Real, Real)> = suspects
+            .par_iter()
+            .map(|&i| {
+                let p = &pairs[i as usize];
+                (p.distance(safe), drift_of(p, drift))
+            })
+            .collect();
+        let mut live = Vec::with_capacity(suspects.len());
+        for (&i, &(d, at)) in suspects.iter().zip(&measured) {
+            let k = i as usize;
+            self.clearance[k] = d;
+            self.drift_at_clearance[k] = at;
+            if d + at - drift_of(&self.pairs[k], &self.reach_bound) <= distance(&self.pairs[k]) {
+                live.push(i);
+            }
+        }
+        // G over all pairs at `safe` (no motion), for the largest threshold in use
+        let (pairs, drift, slack) = (&self.pairs, &self.drift, self.slack);
+        let (clearance, at) = (&self.clearance, &self.drift_at_clearance);
+        self.global_slack = (0..pairs.len())
+            .into_par_iter()
+            .map(|i| {
+                clearance[i] + at[i] - drift_of(&pairs[i], drift) - pairs[i].barrier.reach() - slack
+            })
+            .reduce(|| Real::INFINITY, Real::min);
+        self.drift_since_slack = 0.0;
+        live
+    }
+
+    /// Records `y` as the new certified configuration.
+    fn certify(&mut self, y: &[Vec3]) {
+        let safe = &self.safe;
+        let largest = self
+            .drift
+            .par_chunks_mut(CHUNK)
+            .enumerate()
+            .map(|(c, ds)| {
+                let mut largest: Real = 0.0;
+                for (k, d) in ds.iter_mut().enumerate() {
+                    let v = c * CHUNK + k;
+                    let motion = (y[v] - safe[v]).length();
+                    *d += motion;
+                    largest = largest.max(motion);
+                }
+                largest
+            })
+            .reduce(|| 0.0, Real::max);
+        self.drift_since_slack += largest;
+        self.safe.copy_from_slice(y);
+    }
+
+    /// Clamps `y` from `safe`; a certified result becomes the new `safe`.
+    fn clamp_from_safe(&mut self, model: &Model, y: &mut [Vec3], threshold: Real) -> ClampOutcome {
+        let clock = Instant::now();
+        // the clamp asks for a separation of at most ξ/2
+        let live = self.pairs_within(y, |p| 0.5 * p.barrier.thickness);
+        let out = clamp_to_time_of_impact(
+            &self.pairs,
+            live,
+            &self.safe,
+            y,
+            &model.kinematic,
+            threshold,
+        );
+        if out.certified {
+            self.certify(y);
+        }
+        self.timings.ccd += clock.elapsed().as_secs_f64();
+        out
+    }
+
+    /// One local step on the global iterate `y` (module docs); returns the clamp outcomes.
+    pub fn local_step(&mut self, model: &Model, y: &mut [Vec3]) -> usize {
+        self.ensure_boxes(model, y);
+        self.target.copy_from_slice(y);
+        let threshold = self.params.toi_threshold;
+        let mut clamped = self.clamp_from_safe(model, y, threshold).clamped;
+
+        let clock = Instant::now();
+        let slack = self.slack;
+        let near = self.pairs_within(y, |p| p.barrier.reach() + slack);
+        let x: &[Vec3] = y;
+        let pairs = &self.pairs;
+        self.near = near
+            .par_iter()
+            .map(|&i| pairs[i as usize])
+            .filter(|p| p.distance(x) < p.barrier.reach() + slack)
+            .collect();
+        let out = barrier_descent(
+            &self.near,
+            &self.target,
+            y,
+            &model.kinematic,
+            self.params.stiffness,
+            self.params.iterations,
+            &mut self.descent,
+        );
+        self.active_pairs = out.active_pairs;
+        self.timings.local += clock.elapsed().as_secs_f64();
+
+        if out.steps > 0 {
+            self.ensure_boxes(model, y);
+            clamped += self.clamp_from_safe(model, y, threshold).clamped;
+        }
+        clamped
+    }
+
+    /// Lagged Coulomb friction between membranes over the step from `start` to `y`: for each
+    /// pair within reach, the tangential relative displacement of its closest points is reduced
+    /// by `μ_f δₙ`, `δₙ = μ |Ψ′(d)|` the barrier's normal push in the last local step (the
+    /// displacement the contact force causes), and removed entirely when smaller (stick). The
+    /// corrections are spread by the closest-point coefficients and averaged per vertex.
+    pub fn apply_friction(&mut self, model: &Model, start: &[Vec3], y: &mut [Vec3]) {
+        let clock = Instant::now();
+        let x: &[Vec3] = y;
+        let stiffness = self.params.stiffness;
+        let corrections: Vec<(usize, [Vec3; 4])> = self
+            .near
+            .par_iter()
+            .enumerate()
+            .filter_map(|(i, p)| {
+                if p.friction <= 0.0 {
+                    return None;
+                }
+                let g = p.geometry(x);
+                let push = -stiffness * p.barrier.derivative(g.distance);
+                if push <= 0.0 {
+                    return None;
+                }
+                let mut relative = Vec3::ZERO;
+                let mut weight = 0.0;
+                for (&v, &c) in p.vertices.iter().zip(&g.coefficients) {
+                    let v = v as usize;
+                    relative += (x[v] - start[v]) * c;
+                    if !model.kinematic[v] {
+                        weight += c * c;
+                    }
+                }
+                let tangential = relative - g.normal * relative.dot(g.normal);
+                let slip = tangential.length();
+                if slip == 0.0 || weight == 0.0 {
+                    return None;
+                }
+                let removed = tangential * ((p.friction * push).min(slip) / slip);
+                let per: [Vec3; 4] = std::array::from_fn(|k| {
+                    if model.kinematic[p.vertices[k] as usize] {
+                        Vec3::ZERO
+                    } else {
+                        -removed * (g.coefficients[k] / weight)
+                    }
+                });
+                Some((i, per))
+            })
+            .collect();
+        if !corrections.is_empty() {
+            let mut sum: std::collections::BTreeMap<u32, (Vec3, u32)> = Default::default();
+            for (i, per) in &corrections {
+                for (&v, c) in self.near[*i].vertices.iter().zip(per) {
+                    let e = sum.entry(v).or_insert((Vec3::ZERO, 0));
+                    e.0 += *c;
+                    e.1 += 1;
+                }
+            }
+            for (v, (c, count)) in sum {
+                y[v as usize] += c / count as Real;
+            }
+        }
+        self.timings.local += clock.elapsed().as_secs_f64();
+    }
+
+    /// The final CCD pass: clamps `y` from the last certified configuration with no threshold.
+    /// Returns the vertices moved back.
+    pub fn finish_step(&mut self, model: &Model, y: &mut [Vec3]) -> usize {
+        self.ensure_boxes(model, y);
+        self.clamp_from_safe(model, y, 0.0).clamped
+    }
+}

@@ -1,0 +1,157 @@
+//! Self-contact in the solver (issue #3): the local step's objective, the CCD guarantee over
+//! fast motion, stacked layers, and friction between membranes.
+
+mod common;
+
+use pericloth::contact::certify::{intersecting_pairs, min_distance};
+use pericloth::contact::grid::Aabb;
+use pericloth::contact::local_step::{barrier_descent, DescentScratch};
+use pericloth::contact::pairs::ContactTopology;
+use pericloth::material::{Material, Stretching};
+use pericloth::math::{Real, Vec3};
+use pericloth::mesh::generators;
+use pericloth::model::{MembraneParams, Model, ModelBuilder, RigidMotion, State};
+use pericloth::solver::{Solver, SolverParams};
+
+/// `layers` square sheets (side `size`, `n × n` vertices) stacked `gap` apart along +Y.
+fn stacked_sheets(layers: usize, size: Real, n: usize, gap: Real, friction: Real) -> Model {
+    stacked_sheets_pinned(layers, size, n, gap, friction, &[])
+}
+
+/// As [`stacked_sheets`], with the listed vertices of the first sheet pinned.
+fn stacked_sheets_pinned(
+    layers: usize,
+    size: Real,
+    n: usize,
+    gap: Real,
+    friction: Real,
+    pinned: &[u32],
+) -> Model {
+    let mut b = ModelBuilder::new();
+    let params = MembraneParams {
+        material: Material::Stretching(Stretching { s0: 500.0, n: 3 }),
+        bending: 0.01,
+        friction,
+        ..Default::default()
+    };
+    let sheet = generators::jittered_grid(size, size, n, n, 0.2, 3);
+    for k in 0..layers {
+        b.add_membrane(
+            &sheet.translated(Vec3::new(0.0, k as Real * gap, 0.0)),
+            &params,
+        )
+        .unwrap();
+    }
+    if !pinned.is_empty() {
+        b.add_handle(pinned.to_vec(), RigidMotion::default());
+    }
+    b.build().unwrap()
+}
+
+#[test]
+fn local_step_never_increases_its_objective() {
+    // two sheets 1 mm apart (inside the 7.5 mm reach), wrinkled at random
+    let model = stacked_sheets(2, 0.3, 9, 0.001, 0.0);
+    let mut s = 5u64;
+    let y: Vec<Vec3> = model
+        .rest_positions
+        .iter()
+        .map(|&p| {
+            p + Vec3::new(
+                0.0,
+                2e-4 * common::noise(&mut s),
+                2e-4 * common::noise(&mut s),
+            )
+        })
+        .collect();
+    assert!(intersecting_pairs(&y, &model.triangles).is_empty());
+    let topo = ContactTopology::new(&model, 4.0, 0.1);
+    let boxes: Vec<Aabb> = y
+        .iter()
+        .map(|&p| Aabb::of_points(&[p]).inflated(0.01))
+        .collect();
+    let pairs = topo.candidates(&boxes, &model.rest_positions);
+    let mut z = y.clone();
+    let mut scratch = DescentScratch::tracing();
+    let kinematic = vec![false; y.len()];
+    for stiffness in [1e-3, 1.0] {
+        z.copy_from_slice(&y);
+        let out = barrier_descent(&pairs, &y, &mut z, &kinematic, stiffness, 30, &mut scratch);
+        assert!(out.steps > 5 && out.active_pairs > 0, "{out:?}");
+        for w in out.objective.windows(2) {
+            assert!(w[1] <= w[0], "objective rose: {:?}", out.objective);
+        }
+        assert!(out.objective.last().unwrap() < &out.objective[0]);
+        // the sheets moved apart
+        assert!(min_distance(&z, &model.triangles) > min_distance(&y, &model.triangles));
+    }
+}
+
+/// Steps `model` from `state` for `steps` steps and asserts that no frame intersects.
+fn run_intersection_free(model: &Model, state: &mut State, params: SolverParams, steps: usize) {
+    let mut solver = Solver::new(model, params, state);
+    for k in 0..steps {
+        solver.step(model, state).unwrap();
+        let bad = intersecting_pairs(&state.positions, &model.triangles);
+        assert!(bad.is_empty(), "step {k}: {} intersecting pairs", bad.len());
+    }
+}
+
+#[test]
+fn a_sheet_shot_through_another_in_one_step_is_stopped() {
+    // the upper sheet moves 0.1 m per step towards one 2 cm below: without CCD it would
+    // pass straight through
+    let model = stacked_sheets(2, 0.2, 6, 0.02, 0.2);
+    let mut state = State::at_rest(&model);
+    let h = 1e-3;
+    for (v, m) in state.velocities.iter_mut().zip(&model.membrane_of) {
+        if *m == 1 {
+            *v = Vec3::new(0.0, -100.0, 0.0);
+        }
+    }
+    let params = SolverParams {
+        time_step: h,
+        max_iterations: 10,
+        ..Default::default()
+    };
+    run_intersection_free(&model, &mut state, params, 5);
+    // the upper sheet stays above the lower one (vertex by vertex: same rest x, z)
+    for i in 0..36 {
+        let (lower, upper) = (state.positions[i], state.positions[i + 36]);
+        assert!(upper.y > lower.y, "vertex {i}: {upper} below {lower}");
+    }
+
+    // and with self-contact off it does tunnel (the test can fail)
+    let mut state = State::at_rest(&model);
+    for (v, m) in state.velocities.iter_mut().zip(&model.membrane_of) {
+        if *m == 1 {
+            *v = Vec3::new(0.0, -100.0, 0.0);
+        }
+    }
+    let mut off = params;
+    off.contact.enabled = false;
+    let mut solver = Solver::new(&model, off, &state);
+    solver.step(&model, &mut state).unwrap();
+    let upper_min = (36..72)
+        .map(|i| state.positions[i].y)
+        .fold(Real::MAX, Real::min);
+    assert!(upper_min < -0.05);
+}
+
+#[test]
+fn falling_layers_land_on_each_other_without_intersecting() {
+    // three layers falling onto a pinned sheet: they pile up within a few thicknesses
+    let model = stacked_sheets_pinned(4, 0.3, 8, 0.01, 0.3, &[0, 7, 56, 63]);
+    let mut state = State::at_rest(&model);
+    let params = SolverParams {
+        time_step: 2e-3,
+        max_iterations: 30,
+        ..Default::default()
+    };
+    run_intersection_free(&model, &mut state, params, 150);
+    let d = min_distance(&state.positions, &model.triangles);
+    assert!(d > 0.0, "min distance {d}");
+    // the top layer came down (the stack is no higher than a few reaches)
+    let top_centre = state.positions[3 * 64 + 27].y;
+    assert!(top_centre < 0.03 - 0.01, "top layer centre at {top_centre}");
+}
