@@ -155,3 +155,62 @@ fn falling_layers_land_on_each_other_without_intersecting() {
     let top_centre = state.positions[3 * 64 + 27].y;
     assert!(top_centre < 0.03 - 0.01, "top layer centre at {top_centre}");
 }
+
+/// Distance the upper cloth's centroid moves down a pinned cloth inclined at `theta_deg` in
+/// `duration` seconds, with self-contact friction `mu`.
+fn slide_on_cloth(theta_deg: Real, mu: Real, duration: Real) -> Real {
+    let theta = theta_deg.to_radians();
+    let r = pericloth::math::Mat3::from_rotation_z(theta);
+    let normal = r * Vec3::Y;
+    let params = MembraneParams {
+        material: Material::Stretching(Stretching { s0: 2000.0, n: 3 }),
+        bending: 0.05,
+        friction: mu,
+        ..Default::default()
+    };
+    let place = |m: &pericloth::mesh::TriMesh, lift: Real| pericloth::mesh::TriMesh {
+        positions: m.positions.iter().map(|&p| r * p + normal * lift).collect(),
+        triangles: m.triangles.clone(),
+    };
+    let base = generators::rectangle_grid(0.5, 0.5, 11, 11);
+    let top = generators::jittered_grid(0.2, 0.2, 7, 7, 0.2, 3);
+    let mut b = ModelBuilder::new();
+    let fixed = b.add_membrane(&place(&base, 0.0), &params).unwrap();
+    let moving = b.add_membrane(&place(&top, 0.0065), &params).unwrap();
+    b.add_handle(
+        (fixed.start as u32..fixed.end as u32).collect(),
+        RigidMotion::default(),
+    );
+    let model = b.build().unwrap();
+    let mut state = State::at_rest(&model);
+    let solver_params = SolverParams {
+        time_step: 2e-3,
+        max_iterations: 40,
+        ..Default::default()
+    };
+    let centroid = |s: &State| -> Vec3 {
+        s.positions[moving.clone()].iter().copied().sum::<Vec3>() / moving.len() as Real
+    };
+    // let it settle onto the base (0.1 s), then measure
+    let mut solver = Solver::new(&model, solver_params, &state);
+    for _ in 0..50 {
+        solver.step(&model, &mut state).unwrap();
+    }
+    let steps = (duration / solver_params.time_step).round() as usize;
+    let start = centroid(&state);
+    for _ in 0..steps {
+        solver.step(&model, &mut state).unwrap();
+    }
+    assert!(intersecting_pairs(&state.positions, &model.triangles).is_empty());
+    let down_slope = r * Vec3::new(-1.0, 0.0, 0.0);
+    (centroid(&state) - start).dot(down_slope)
+}
+
+#[test]
+fn cloth_on_an_inclined_cloth_sticks_below_the_friction_angle_and_slides_above() {
+    let stuck = slide_on_cloth(10.0, 0.6, 0.3);
+    let sliding = slide_on_cloth(40.0, 0.2, 0.3);
+    // free sliding at 40° with μ = 0.2 would cover ½ g (sin θ − μ cos θ) t² = 0.21 m
+    assert!(stuck.abs() < 0.005, "tan θ < μ: moved {stuck} m");
+    assert!(sliding > 0.05, "tan θ > μ: moved only {sliding} m");
+}

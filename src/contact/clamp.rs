@@ -173,6 +173,7 @@ mod tests {
                 separation: 0.1,
             },
             friction: 0.0,
+            weight: 1.0,
         }
     }
 

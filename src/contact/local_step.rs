@@ -57,7 +57,7 @@ const NONE: u32 = u32::MAX;
 /// - `target` — `y`, the global step's iterate (the quadratic term's centre).
 /// - `z` — current positions (intersection-free), updated in place.
 /// - `kinematic` — prescribed vertices (never moved).
-/// - `stiffness` — μ of Eq. 47.
+/// - `stiffness` — μ of Eq. 47, multiplying each pair's own [`ContactPair::weight`].
 pub fn barrier_descent(
     pairs: &[ContactPair],
     target: &[Vec3],
@@ -101,7 +101,7 @@ pub fn barrier_descent(
         let barrier: Real = pairs
             .iter()
             .zip(geometry)
-            .map(|(p, g)| p.barrier.pair_energy(g.distance))
+            .map(|(p, g)| p.weight * p.barrier.pair_energy(g.distance))
             .sum();
         quadratic + stiffness * barrier
     };
@@ -121,7 +121,7 @@ pub fn barrier_descent(
             scratch.gradient[k] = z[v as usize] - target[v as usize];
         }
         for (p, g) in pairs.iter().zip(&geometry) {
-            let push = stiffness * p.barrier.derivative(g.distance);
+            let push = stiffness * p.weight * p.barrier.derivative(g.distance);
             if push == 0.0 {
                 continue;
             }
@@ -197,6 +197,7 @@ mod tests {
             vertices: [0, 1, 2, 3],
             barrier,
             friction: 0.0,
+            weight: 1.0,
         }];
         // the global step wants the vertex 2 mm above a free triangle
         let target = vec![

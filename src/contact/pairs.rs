@@ -46,6 +46,8 @@ pub struct ContactPair {
     pub barrier: Barrier,
     /// Coulomb friction coefficient (the larger of the two membranes').
     pub friction: Real,
+    /// Weight of the pair's barrier in Eq. 47 (μ for this pair; 1 unless the solver sets it).
+    pub weight: Real,
 }
 
 /// Distance, closest-point coefficients and normal of a pair at some positions.
@@ -236,6 +238,7 @@ impl ContactTopology {
                 vertices,
                 barrier,
                 friction,
+                weight: 1.0,
             };
             if ma == mb {
                 let rest_distance = pair.distance(rest);

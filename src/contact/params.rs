@@ -26,10 +26,17 @@ pub struct ContactParams {
     pub barrier_support: Real,
     /// Minimal separation multiplier ε of Eq. 51 and the step bound of Eq. 53.
     pub separation: Real,
-    /// Barrier weight μ of Eq. 47 (dimensionless: the objective is in m²).
+    /// Barrier stiffness: a pair at a gap of ξ beyond its thickness (distance 2ξ) is pushed
+    /// apart as hard as an acceleration of `stiffness × 9.81 m/s²` would move it in one time
+    /// step. Eq. 47's weight of the pair is then `μ = stiffness · h² · 9.81 / |B′(ξ)|`: it scales
+    /// with h² and the thickness, not with the mesh (the objective is per vertex, mass-free).
     pub stiffness: Real,
-    /// Run the local step after every `frequency`-th global iteration (and always after the
-    /// last one).
+    /// Run the barrier descent after every `frequency`-th global iteration and always after the
+    /// last one; 0: only after the last (the default). The time-of-impact clamp runs after
+    /// every iteration regardless. Why not every iteration as in Algorithm 1: the Jacobi global
+    /// step restores a uniformly displaced sheet only by `m / D` of the displacement per
+    /// iteration, so pushes applied every iteration add up over the iterations (a cloth
+    /// resting on another was launched at 1.4 m/s in its first step with 40 iterations).
     pub frequency: usize,
     /// Gradient-descent iterations of one local step (Algorithm 2's `max_ite`).
     pub iterations: usize,
@@ -51,8 +58,8 @@ impl Default for ContactParams {
             enabled: true,
             barrier_support: 4.0,
             separation: 0.1,
-            stiffness: 1.0,
-            frequency: 1,
+            stiffness: 10.0,
+            frequency: 0,
             iterations: 4,
             toi_threshold: 0.0,
             margin: 0.25,
@@ -85,9 +92,6 @@ impl ContactParams {
                 "solver.contact.toi_threshold must be in [0, 1), got {}",
                 self.toi_threshold
             ));
-        }
-        if self.frequency == 0 {
-            return Err("solver.contact.frequency must be ≥ 1".into());
         }
         if self.iterations == 0 {
             return Err("solver.contact.iterations must be ≥ 1".into());

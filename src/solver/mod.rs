@@ -177,7 +177,7 @@ impl Solver {
             inverse_diagonal: Vec::new(),
             product: Vec::new(),
             contacts: vec![local::ObstacleContact::default(); n],
-            self_contact: SelfContact::new(model, &params.contact),
+            self_contact: SelfContact::new(model, &params.contact, params.time_step),
             previous: Vec::new(),
             potential_trace: None,
         }
@@ -194,6 +194,7 @@ impl Solver {
 
         let mut report = StepReport::default();
         let frequency = self.params.contact.frequency;
+        let mut last_local_step = 0;
         if self.self_contact.is_some() && self.previous.len() != self.iterate.len() {
             self.previous = vec![Vec3::ZERO; self.iterate.len()];
         }
@@ -206,8 +207,13 @@ impl Solver {
             local::project_obstacles(model, &mut self.iterate, &mut self.contacts, t1);
             timings.global += clock.elapsed().as_secs_f64();
             if let Some(contact) = self.self_contact.as_mut() {
-                if (k + 1) % frequency == 0 && moved.is_finite() {
-                    contact.local_step(model, &mut self.iterate);
+                if moved.is_finite() {
+                    if frequency > 0 && (k + 1) % frequency == 0 {
+                        contact.local_step(model, &mut self.iterate);
+                        last_local_step = k + 1;
+                    } else {
+                        contact.clamp_iterate(model, &mut self.iterate);
+                    }
                 }
                 // the change of the iterate over the whole iteration (the local step may undo
                 // the global step's move into a resting contact)
@@ -238,7 +244,10 @@ impl Solver {
             return Err(self.divergence(model, state.time));
         }
         if let Some(contact) = self.self_contact.as_mut() {
-            contact.apply_friction(model, &state.positions, &mut self.iterate);
+            if last_local_step != report.iterations {
+                contact.local_step(model, &mut self.iterate);
+            }
+            contact.apply_friction(model, &state.positions, &self.predicted, &mut self.iterate);
             report.clamped_vertices = contact.finish_step(model, &mut self.iterate);
             report.contact_pairs = contact.active_pairs;
             timings += contact.timings;

@@ -11,6 +11,7 @@
 //! The final pass clamps the step's result from the last `safe` configuration with no threshold,
 //! so every frame is intersection-free whatever the iteration count, frequency or threshold.
 
+use crate::contact::barrier::log_barrier_derivative;
 use crate::contact::clamp::{clamp_to_time_of_impact, ClampOutcome};
 use crate::contact::grid::Aabb;
 use crate::contact::local_step::{barrier_descent, DescentScratch};
@@ -47,6 +48,8 @@ pub struct SelfContact {
     drift_since_slack: Real,
     /// How far the descent can move a pair's primitives towards each other [m].
     slack: Real,
+    /// The solver's time step h [s].
+    time_step: Real,
     /// The global iterate before the local step (the quadratic term's centre).
     target: Vec<Vec3>,
     near: Vec<ContactPair>,
@@ -58,6 +61,9 @@ pub struct SelfContact {
     /// Candidate queries run in this step.
     pub queries: usize,
 }
+
+/// The acceleration of [`ContactParams::stiffness`]'s unit [m/s²].
+const STANDARD_GRAVITY: Real = 9.81;
 
 /// Vertices per parallel work item of the per-vertex passes.
 const CHUNK: usize = 1024;
@@ -79,7 +85,7 @@ fn drift_of(p: &ContactPair, values: &[Real]) -> Real {
 
 impl SelfContact {
     /// Self-contact for `model`, or `None` when disabled or there are no triangles.
-    pub fn new(model: &Model, params: &ContactParams) -> Option<Self> {
+    pub fn new(model: &Model, params: &ContactParams, time_step: Real) -> Option<Self> {
         if !params.enabled || model.triangles.is_empty() {
             return None;
         }
@@ -102,6 +108,7 @@ impl SelfContact {
             reach_bound: vec![0.0; n],
             global_slack: Real::NEG_INFINITY,
             drift_since_slack: 0.0,
+            time_step,
             slack: 2.0 * params.iterations as Real * params.separation * max_thickness(model),
             target: vec![Vec3::ZERO; n],
             near: Vec::new(),
@@ -140,9 +147,8 @@ impl SelfContact {
         let hold = self.topology.boxes_hold(&self.boxes, x);
         self.timings.broad_phase += clock.elapsed().as_secs_f64();
         if !hold {
-            let safe = std::mem::take(&mut self.safe);
+            let safe = self.safe.clone(); // rare: only when a vertex left its box
             self.query(model, &[&safe, x]);
-            self.safe = safe;
         }
     }
 
@@ -189,6 +195,12 @@ impl SelfContact {
             k += 1;
             keep[k - 1]
         });
+        // Eq. 47's weight per pair (ContactParams::stiffness)
+        let scale = self.params.stiffness * self.time_step.powi(2) * STANDARD_GRAVITY;
+        for p in &mut pairs {
+            let b = p.barrier;
+            p.weight = scale / -log_barrier_derivative(b.thickness, b.support);
+        }
         self.pairs = pairs;
         let drift = &self.drift;
         self.clearance = distances
@@ -312,6 +324,13 @@ impl SelfContact {
         out
     }
 
+    /// Only the time-of-impact clamp of the local step (between barrier descents).
+    pub fn clamp_iterate(&mut self, model: &Model, y: &mut [Vec3]) -> usize {
+        self.ensure_boxes(model, y);
+        self.clamp_from_safe(model, y, self.params.toi_threshold)
+            .clamped
+    }
+
     /// One local step on the global iterate `y` (module docs); returns the clamp outcomes.
     pub fn local_step(&mut self, model: &Model, y: &mut [Vec3]) -> usize {
         self.ensure_boxes(model, y);
@@ -334,7 +353,7 @@ impl SelfContact {
             &self.target,
             y,
             &model.kinematic,
-            self.params.stiffness,
+            1.0,
             self.params.iterations,
             &mut self.descent,
         );
@@ -348,15 +367,22 @@ impl SelfContact {
         clamped
     }
 
-    /// Lagged Coulomb friction between membranes over the step from `start` to `y`: for each
-    /// pair within reach, the tangential relative displacement of its closest points is reduced
-    /// by `μ_f δₙ`, `δₙ = μ |Ψ′(d)|` the barrier's normal push in the last local step (the
-    /// displacement the contact force causes), and removed entirely when smaller (stick). The
-    /// corrections are spread by the closest-point coefficients and averaged per vertex.
-    pub fn apply_friction(&mut self, model: &Model, start: &[Vec3], y: &mut [Vec3]) {
+    /// Coulomb friction between membranes over the step from `start` to `y`, in the same
+    /// position-level form as obstacle friction: for each pair within reach, the tangential
+    /// relative displacement of its closest points is reduced by `μ_f δₙ` and removed entirely
+    /// when smaller (stick). `δₙ ≥ 0` is how far the contact holds the pair apart against the
+    /// inertial prediction `ỹ`: the larger of the two sides' `(y − ỹ)·(±n)` (h² × normal force
+    /// / mass: for cloth resting on cloth, `h² g cos θ`). The corrections are spread by the
+    /// closest-point coefficients and averaged per vertex.
+    pub fn apply_friction(
+        &mut self,
+        model: &Model,
+        start: &[Vec3],
+        predicted: &[Vec3],
+        y: &mut [Vec3],
+    ) {
         let clock = Instant::now();
         let x: &[Vec3] = y;
-        let stiffness = self.params.stiffness;
         let corrections: Vec<(usize, [Vec3; 4])> = self
             .near
             .par_iter()
@@ -366,7 +392,19 @@ impl SelfContact {
                     return None;
                 }
                 let g = p.geometry(x);
-                let push = -stiffness * p.barrier.derivative(g.distance);
+                if g.distance >= p.barrier.reach() {
+                    return None;
+                }
+                let (mut side_a, mut side_b) = (0.0, 0.0);
+                for (&v, &c) in p.vertices.iter().zip(&g.coefficients) {
+                    let held = (x[v as usize] - predicted[v as usize]).dot(g.normal);
+                    if c > 0.0 {
+                        side_a += c * held;
+                    } else {
+                        side_b += c * held; // −|c| held·n = |c| held·(−n)
+                    }
+                }
+                let push = side_a.max(side_b);
                 if push <= 0.0 {
                     return None;
                 }
