@@ -198,6 +198,110 @@ pub fn time_passes(vertices: usize, repeats: usize) -> PassTimings {
     }
 }
 
+/// What [`bench_scene`] measured: wall time per simulated frame of 1/60 s, by phase.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct SceneBench {
+    /// The scene's name.
+    pub scene: String,
+    /// The quality preset applied, if any.
+    pub quality: Option<String>,
+    /// Vertices simulated.
+    pub vertices: usize,
+    /// Triangles.
+    pub triangles: usize,
+    /// Output frames simulated (of the scene's own frame rate).
+    pub frames: usize,
+    /// Time steps taken.
+    pub steps: usize,
+    /// The time step [s].
+    pub time_step: Real,
+    /// Simulated time [s].
+    pub simulated_seconds: Real,
+    /// Worker threads of the pool the solver ran on.
+    pub threads: usize,
+    /// Self-contact on.
+    pub contact: bool,
+    /// Wall time per 1/60 s of simulated time [ms]: all of `Solver::step`.
+    pub ms_per_frame: Real,
+    /// Of which the global step [ms per 1/60 s].
+    pub global_ms: Real,
+    /// Of which the contact broad phase [ms per 1/60 s].
+    pub broad_phase_ms: Real,
+    /// Of which continuous collision detection [ms per 1/60 s].
+    pub ccd_ms: Real,
+    /// Of which the barrier local step and friction [ms per 1/60 s].
+    pub local_ms: Real,
+    /// The rest of the step (prediction, obstacle projection, velocities) [ms per 1/60 s].
+    pub other_ms: Real,
+    /// Global iterations per step (mean).
+    pub iterations_per_step: Real,
+    /// Self-contact pairs of the last local step, mean over the steps.
+    pub contact_pairs_mean: Real,
+    /// The same, the largest over the steps.
+    pub contact_pairs_max: usize,
+    /// Vertices clamped by the final CCD pass, summed over all steps.
+    pub clamped_vertices: usize,
+}
+
+/// Runs the built scene `loaded` for `frames` output frames (no output written; the model is
+/// built and the initial meshes checked for intersections first, as `run` does) on the
+/// current rayon pool and times it with [`crate::solver::StepReport::timings`].
+///
+/// Times are per 1/60 s of simulated time, whatever the scene's frame rate.
+pub fn bench_scene(
+    loaded: &crate::scene::LoadedScene,
+    frames: usize,
+) -> crate::error::Result<SceneBench> {
+    use crate::solver::StepTimings;
+    let scene = &loaded.scene;
+    let built = loaded.build()?;
+    loaded.check_initial_intersections(&built)?;
+    let (model, mut state) = (built.model, built.state);
+    let params = scene.solver_params();
+    let mut solver = Solver::new(&model, params, &state);
+    let steps = frames.max(1) * scene.steps_per_frame();
+    let mut timings = StepTimings::default();
+    let (mut iterations, mut pairs_sum, mut pairs_max, mut clamped) = (0, 0, 0, 0);
+    let started = Instant::now();
+    for step in 0..steps {
+        let report = solver.step(&model, &mut state).map_err(|e| {
+            crate::error::Error::Diverged(format!("{}: step {}: {e}", scene.name, step + 1))
+        })?;
+        timings += report.timings;
+        iterations += report.iterations;
+        pairs_sum += report.contact_pairs;
+        pairs_max = pairs_max.max(report.contact_pairs);
+        clamped += report.clamped_vertices;
+    }
+    let wall = started.elapsed().as_secs_f64();
+    let simulated = steps as Real * params.time_step;
+    // ms per 1/60 s of simulated time
+    let per_frame = |seconds: Real| seconds * 1e3 / (simulated * 60.0);
+    let phases = timings.global + timings.broad_phase + timings.ccd + timings.local;
+    Ok(SceneBench {
+        scene: scene.name.clone(),
+        quality: scene.quality.clone(),
+        vertices: model.vertex_count(),
+        triangles: built.triangles.len(),
+        frames: frames.max(1),
+        steps,
+        time_step: params.time_step,
+        simulated_seconds: simulated,
+        threads: rayon::current_num_threads(),
+        contact: params.contact.enabled,
+        ms_per_frame: per_frame(wall),
+        global_ms: per_frame(timings.global),
+        broad_phase_ms: per_frame(timings.broad_phase),
+        ccd_ms: per_frame(timings.ccd),
+        local_ms: per_frame(timings.local),
+        other_ms: per_frame((wall - phases).max(0.0)),
+        iterations_per_step: iterations as Real / steps as Real,
+        contact_pairs_mean: pairs_sum as Real / steps as Real,
+        contact_pairs_max: pairs_max,
+        clamped_vertices: clamped,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -72,3 +72,120 @@ fn override_of_a_missing_list_entry_is_named() {
         "{e}"
     );
 }
+
+/// A scene file of two unit quads crossing at right angles (membrane 0 flat in XZ, membrane 1
+/// upright in XY through its middle), with `policy` as `solver.contact.initial_intersections`.
+fn crossing_quads(name: &str, policy: &str, contact: bool) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!(
+        "pericloth-scene-errors-{name}-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("crossing.toml");
+    let text = format!(
+        r#"
+name = "crossing-quads"
+gravity_scale = 0.0
+[solver.contact]
+enabled = {contact}
+initial_intersections = "{policy}"
+[output]
+frames = 1
+[[membrane]]
+mesh = {{ generator = "grid", size = [1.0, 1.0], resolution = [2, 2] }}
+[[membrane]]
+mesh = {{ generator = "grid", size = [1.0, 1.0], resolution = [2, 2] }}
+transform = {{ rotate = [90.0, 0.0, 0.0], translate = [0.05, 0.0, 0.03] }}
+"#
+    );
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+fn run_file(path: &std::path::Path) -> pericloth::Result<pericloth::run::RunSummary> {
+    let loaded = scene::load(path.to_str().unwrap(), &[])?;
+    let options = pericloth::run::RunOptions {
+        out_dir: path.parent().unwrap().join("out"),
+        ..Default::default()
+    };
+    pericloth::run::run_scene(
+        &loaded,
+        &options,
+        &std::sync::atomic::AtomicBool::new(false),
+        &mut |_, _| {},
+    )
+}
+
+#[test]
+fn intersecting_input_is_an_error_naming_the_pair_and_the_scene() {
+    let path = crossing_quads("error", "error", true);
+    let e = run_file(&path).unwrap_err().to_string();
+    assert!(
+        e.contains("crossing.toml")
+            && e.contains("intersect")
+            && e.contains("membrane 0 triangle")
+            && e.contains("membrane 1 triangle")
+            && e.contains("initial_intersections"),
+        "{e}"
+    );
+    // nothing was written
+    assert!(!path
+        .parent()
+        .unwrap()
+        .join("out")
+        .join("stats.jsonl")
+        .exists());
+    // the same with the default policy (no key at all)
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, text.replace("initial_intersections = \"error\"", "")).unwrap();
+    let e = run_file(&path).unwrap_err().to_string();
+    assert!(e.contains("membrane 0 triangle"), "{e}");
+    let _ = std::fs::remove_dir_all(path.parent().unwrap());
+}
+
+#[test]
+fn intersecting_input_runs_with_a_warning_when_allowed_or_contact_is_off() {
+    for (name, policy, contact) in [("allow", "allow", true), ("off", "error", false)] {
+        let path = crossing_quads(name, policy, contact);
+        let summary = run_file(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(summary.frames, 1);
+        assert_eq!(summary.warnings.len(), 1, "{name}: {:?}", summary.warnings);
+        let w = &summary.warnings[0];
+        assert!(
+            w.contains("membrane 0 triangle") && w.contains("membrane 1 triangle"),
+            "{w}"
+        );
+        let _ = std::fs::remove_dir_all(path.parent().unwrap());
+    }
+}
+
+#[test]
+fn the_cli_prints_the_warning_on_stderr_and_fails_on_error() {
+    let path = crossing_quads("cli", "allow", true);
+    let out = path.parent().unwrap().join("cli-out");
+    let run = |file: &std::path::Path| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_pericloth"))
+            .args(["run", file.to_str().unwrap(), "--quiet", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap()
+    };
+    let o = run(&path);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("warning:") && stderr.contains("intersect"),
+        "{stderr}"
+    );
+    let text = std::fs::read_to_string(&path).unwrap();
+    std::fs::write(&path, text.replace("\"allow\"", "\"error\"")).unwrap();
+    let o = run(&path);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(
+        stderr.contains("error:") && stderr.contains("membrane 1 triangle"),
+        "{stderr}"
+    );
+    let _ = std::fs::remove_dir_all(path.parent().unwrap());
+}

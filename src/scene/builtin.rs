@@ -14,6 +14,15 @@ pub const SCENES: &[(&str, &str)] = &[
         "twisting-cylinder",
         include_str!("../../scenes/twisting-cylinder.toml"),
     ),
+    (
+        "cloth-on-table",
+        include_str!("../../scenes/cloth-on-table.toml"),
+    ),
+    (
+        "shooting-shell",
+        include_str!("../../scenes/shooting-shell.toml"),
+    ),
+    ("cloth-pile", include_str!("../../scenes/cloth-pile.toml")),
 ];
 
 /// The TOML of the built-in scene `name`.

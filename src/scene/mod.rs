@@ -10,6 +10,7 @@ pub use spec::{
     Transform,
 };
 
+use crate::contact::{certify, InitialIntersections};
 use crate::error::{Error, Result};
 use crate::math::Vec3;
 use crate::mesh::{self, generators, TriMesh};
@@ -30,6 +31,8 @@ pub struct LoadedScene {
     pub resolved: String,
     /// Where relative mesh file paths are looked up.
     pub base_dir: PathBuf,
+    /// Where the scene came from, for messages (`built-in scene `NAME`` or the file's path).
+    pub source: String,
 }
 
 /// Loads a built-in scene by name, or a scene file by path, and applies `overrides`
@@ -132,6 +135,7 @@ pub fn resolve(
         scene,
         resolved,
         base_dir,
+        source: source.to_string(),
     })
 }
 
@@ -164,6 +168,60 @@ pub struct BuiltScene {
     pub state: State,
     /// Triangles of all membranes (global indices) for output.
     pub triangles: Vec<[u32; 3]>,
+    /// Where each membrane of the model (one per layer) came from, in model order.
+    pub membranes: Vec<BuiltMembrane>,
+}
+
+/// One membrane of the built model: a layer of a `[[membrane]]` entry of the scene.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct BuiltMembrane {
+    /// Index of the `[[membrane]]` entry in the scene.
+    pub spec: usize,
+    /// Layer of that entry (0 when it has one layer).
+    pub layer: usize,
+    /// Its triangles in [`BuiltScene::triangles`].
+    pub triangles: std::ops::Range<usize>,
+}
+
+impl BuiltScene {
+    /// The membrane of the model a triangle (index in [`BuiltScene::triangles`]) belongs to,
+    /// and the triangle's index within that membrane's mesh.
+    pub fn locate_triangle(&self, t: usize) -> Option<(&BuiltMembrane, usize)> {
+        self.membranes
+            .iter()
+            .find(|m| m.triangles.contains(&t))
+            .map(|m| (m, t - m.triangles.start))
+    }
+
+    /// The intersecting pairs of triangles that share no vertex, over all membranes at their
+    /// initial positions (exact test, [`certify::intersecting_pairs`]).
+    pub fn initial_intersections(&self) -> Vec<(u32, u32)> {
+        certify::intersecting_pairs(&self.state.positions, &self.triangles)
+    }
+
+    fn describe_triangle(&self, t: u32) -> String {
+        match self.locate_triangle(t as usize) {
+            Some((m, local))
+                if self
+                    .membranes
+                    .iter()
+                    .any(|o| o.spec == m.spec && o.layer > 0) =>
+            {
+                format!("membrane {} layer {} triangle {local}", m.spec, m.layer)
+            }
+            Some((m, local)) => format!("membrane {} triangle {local}", m.spec),
+            None => format!("triangle {t}"),
+        }
+    }
+}
+
+/// What [`LoadedScene::check_initial_intersections`] found.
+#[derive(Clone, Debug, PartialEq)]
+pub enum InitialCheck {
+    /// No two non-adjacent triangles intersect.
+    Clean,
+    /// Some do, and the scene allows it (or self-contact is off): the warning to show.
+    Warning(String),
 }
 
 impl LoadedScene {
@@ -173,6 +231,8 @@ impl LoadedScene {
         let mut builder = ModelBuilder::new();
         builder.gravity(Vec3::new(0.0, -9.8 * scene.gravity_scale, 0.0));
         let mut velocities = Vec::new();
+        let mut membranes = Vec::new();
+        let mut triangle_count = 0;
         for (m, spec) in scene.membranes.iter().enumerate() {
             let (layer, groups) = self.membrane_mesh(m, spec)?;
             let placed = spec.transform.apply(&layer);
@@ -181,6 +241,12 @@ impl LoadedScene {
                 let offset = Vec3::new(0.0, spec.layer_gap * k as f64, 0.0);
                 let mesh = placed.translated(offset);
                 let range = builder.add_membrane(&mesh, &spec.params())?;
+                membranes.push(BuiltMembrane {
+                    spec: m,
+                    layer: k,
+                    triangles: triangle_count..triangle_count + mesh.triangles.len(),
+                });
+                triangle_count += mesh.triangles.len();
                 for (h, handle) in spec.handles.iter().enumerate() {
                     let local = handle
                         .select(&mesh, &groups)
@@ -201,11 +267,58 @@ impl LoadedScene {
         let mut state = State::at_rest(&model);
         state.velocities = velocities;
         let triangles = model.triangles.clone();
+        debug_assert_eq!(triangles.len(), triangle_count);
         Ok(BuiltScene {
             model,
             state,
             triangles,
+            membranes,
         })
+    }
+
+    /// The scene for messages: the file or built-in it came from, and its `name`.
+    pub fn label(&self) -> String {
+        if self.source.contains(&format!("`{}`", self.scene.name)) {
+            self.source.clone()
+        } else {
+            format!("{} (scene `{}`)", self.source, self.scene.name)
+        }
+    }
+
+    /// Checks that no two non-adjacent triangles of the membranes intersect at the start.
+    ///
+    /// With `solver.contact.initial_intersections = "error"` (the default) and self-contact
+    /// on, an intersection is an error naming the first pair (membrane, layer and triangle
+    /// index within that membrane's mesh) and the scene; with `"allow"`, or with self-contact
+    /// off, it is a warning to show.
+    pub fn check_initial_intersections(&self, built: &BuiltScene) -> Result<InitialCheck> {
+        let pairs = built.initial_intersections();
+        let Some(&(a, b)) = pairs.first() else {
+            return Ok(InitialCheck::Clean);
+        };
+        let contact = &self.scene.solver.contact;
+        let what = format!(
+            "{}: the initial meshes intersect: {} intersecting triangle pair{}, the first \
+             {} and {}",
+            self.label(),
+            pairs.len(),
+            if pairs.len() == 1 { "" } else { "s" },
+            built.describe_triangle(a),
+            built.describe_triangle(b)
+        );
+        match (contact.enabled, contact.initial_intersections) {
+            (true, InitialIntersections::Error) => Err(Error::Scene(format!(
+                "{what}; self-contact cannot separate them (move the meshes apart, or set \
+                 solver.contact.initial_intersections = \"allow\" to run anyway)"
+            ))),
+            (true, InitialIntersections::Allow) => Ok(InitialCheck::Warning(format!(
+                "{what}; running anyway (solver.contact.initial_intersections = \"allow\"): \
+                 self-contact will not separate these pairs"
+            ))),
+            (false, _) => Ok(InitialCheck::Warning(format!(
+                "{what} (self-contact is off)"
+            ))),
+        }
     }
 
     /// The mesh of one layer of membrane `m` in its own coordinates, with its named groups.

@@ -96,7 +96,7 @@ pub fn simulate_cloth_over_ball(dir: &std::path::Path, frames: usize) {
     let options = pericloth::run::RunOptions {
         out_dir: dir.to_path_buf(),
         frames: Some(frames),
-        format: None,
+        ..Default::default()
     };
     pericloth::run::run_scene(
         &loaded,

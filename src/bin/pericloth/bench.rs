@@ -1,6 +1,8 @@
-//! `pericloth bench`: prints the global-iteration timings and their 2-thread speed-up.
+//! `pericloth bench`: prints the global-iteration timings and their 2-thread speed-up, or
+//! (`--scene`) a scene's time per simulated frame by phase.
 
-use pericloth::bench::time_global_iteration;
+use pericloth::bench::{bench_scene, time_global_iteration, SceneBench};
+use pericloth::scene;
 
 pub fn run(
     vertices: &[usize],
@@ -30,4 +32,88 @@ pub fn run(
         }
     }
     Ok(())
+}
+
+/// `bench --scene`: one measurement per thread count (all cores when none is given).
+pub fn run_scene(
+    name: &str,
+    set: &[String],
+    frames: usize,
+    threads: Option<&[usize]>,
+    json: bool,
+) -> Result<(), String> {
+    let loaded = scene::load(name, set).map_err(|e| e.to_string())?;
+    let counts: Vec<usize> = match threads {
+        Some(t) => t.to_vec(),
+        None => vec![std::thread::available_parallelism().map_or(1, |n| n.get())],
+    };
+    if counts.contains(&0) {
+        return Err("--threads must be ≥ 1".into());
+    }
+    let mut results = Vec::new();
+    for &t in &counts {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(t)
+            .build()
+            .map_err(|e| format!("cannot start {t} threads: {e}"))?;
+        let r = pool
+            .install(|| bench_scene(&loaded, frames))
+            .map_err(|e| e.to_string())?;
+        if json {
+            println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
+        } else {
+            if results.is_empty() {
+                print_header(&r);
+            }
+            print_row(&r);
+        }
+        results.push(r);
+    }
+    Ok(())
+}
+
+fn print_header(r: &SceneBench) {
+    println!(
+        "{} ({}): {} vertices, {} triangles, {} frames = {} steps of {:.2e} s, self-contact {}",
+        r.scene,
+        r.quality.as_deref().unwrap_or("no preset"),
+        r.vertices,
+        r.triangles,
+        r.frames,
+        r.steps,
+        r.time_step,
+        if r.contact { "on" } else { "off" }
+    );
+    println!("ms per simulated frame (1/60 s):");
+    println!(
+        "{:>7} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>11} {:>9} {:>8}",
+        "threads",
+        "total",
+        "global",
+        "broad",
+        "ccd",
+        "local",
+        "other",
+        "iter/step",
+        "pairs mean",
+        "pairs max",
+        "clamped"
+    );
+}
+
+fn print_row(r: &SceneBench) {
+    println!(
+        "{:>7} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>9.2} {:>11.1} {:>9} {:>8}",
+        r.threads,
+        r.ms_per_frame,
+        r.global_ms,
+        r.broad_phase_ms,
+        r.ccd_ms,
+        r.local_ms,
+        r.other_ms,
+        r.iterations_per_step,
+        r.contact_pairs_mean,
+        r.contact_pairs_max,
+        r.clamped_vertices
+    );
 }

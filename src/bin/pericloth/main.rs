@@ -3,7 +3,7 @@
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use pericloth::io::MeshFormat;
-use pericloth::run::{run_scene, RunOptions};
+use pericloth::run::{run_scene_with_warnings, RunOptions};
 use pericloth::scene::{self, builtin};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -59,6 +59,10 @@ enum Command {
         /// DIR/preview/contact_sheet.png.
         #[arg(long, value_name = "N", num_args = 0..=1, default_missing_value = "10")]
         preview: Option<usize>,
+        /// Certify every frame: add `intersections` (intersecting non-adjacent triangle pairs,
+        /// exact test) and `min_distance` (between non-adjacent primitives) to stats.jsonl.
+        #[arg(long)]
+        certify: bool,
     },
     /// Render a run's frames: PNG per frame, animated GIF, MP4 (with ffmpeg), contact sheet.
     ///
@@ -100,20 +104,43 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE")]
         set: Vec<String>,
     },
-    /// Measure the time of one global iteration per vertex on hanging cloths of given sizes.
+    /// Measure the solver: time per vertex of one global iteration on hanging cloths, or,
+    /// with --scene, ms per simulated frame of a scene by phase.
+    ///
+    /// Without --scene: one global iteration (F, SVD, stresses, 1 Jacobi sweep, step length)
+    /// on hanging cloths of the given sizes and thread counts. With --scene NAME: runs the
+    /// scene for --frames frames (no output) and prints wall time per 1/60 s of simulated time
+    /// split into global step, broad phase, CCD, local step and the rest, with iterations per
+    /// step, contact pairs and the thread count (--json: one JSON object per thread count).
     Bench {
         /// Vertex counts (square grids) to measure.
         #[arg(long, value_delimiter = ',', default_values_t = vec![14_400, 40_000])]
         vertices: Vec<usize>,
-        /// Thread counts to measure.
-        #[arg(long, value_delimiter = ',', default_values_t = vec![1, 2])]
-        threads: Vec<usize>,
+        /// Thread counts to measure (default: 1,2 for the iteration benchmark, all cores for
+        /// --scene).
+        #[arg(long, value_delimiter = ',')]
+        threads: Option<Vec<usize>>,
         /// Global iterations timed per measurement.
         #[arg(long, default_value_t = 200)]
         iterations: usize,
         /// Repeats per measurement (the fastest is reported).
         #[arg(long, default_value_t = 3)]
         repeats: usize,
+        /// Benchmark a scene (built-in name or file) instead of the global iteration.
+        #[arg(long, value_name = "SCENE")]
+        scene: Option<String>,
+        /// With --scene: the quality preset (same as --set quality=Q).
+        #[arg(long, value_name = "Q")]
+        quality: Option<String>,
+        /// With --scene: overrides as for `run`.
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        set: Vec<String>,
+        /// With --scene: output frames to simulate (default: 30).
+        #[arg(long, value_name = "N", default_value_t = 30)]
+        frames: usize,
+        /// With --scene: print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
     },
 }
 
@@ -138,7 +165,20 @@ fn main() -> ExitCode {
             format,
             quiet,
             preview,
-        } => run(&scene, out, frames, threads, &set, format, quiet, preview),
+            certify,
+        } => run(
+            &scene,
+            out,
+            frames,
+            threads,
+            &set,
+            RunFlags {
+                format,
+                quiet,
+                preview,
+                certify,
+            },
+        ),
         Command::Render(args) => render::run(args),
         Command::Export(args) => export::run(args),
         Command::Ccd { files } => ccd::run(&files),
@@ -157,7 +197,28 @@ fn main() -> ExitCode {
             threads,
             iterations,
             repeats,
-        } => bench::run(&vertices, &threads, iterations, repeats),
+            scene,
+            quality,
+            mut set,
+            frames,
+            json,
+        } => match scene {
+            Some(scene) => {
+                if let Some(q) = quality {
+                    set.insert(0, format!("quality={q}"));
+                }
+                bench::run_scene(&scene, &set, frames, threads.as_deref(), json)
+            }
+            None if quality.is_some() || !set.is_empty() || json => {
+                Err("--quality, --set and --json need --scene".into())
+            }
+            None => bench::run(
+                &vertices,
+                threads.as_deref().unwrap_or(&[1, 2]),
+                iterations,
+                repeats,
+            ),
+        },
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -168,17 +229,28 @@ fn main() -> ExitCode {
     }
 }
 
-#[allow(clippy::too_many_arguments)]
+/// The output options of `run`.
+struct RunFlags {
+    format: Option<MeshFormat>,
+    quiet: bool,
+    preview: Option<usize>,
+    certify: bool,
+}
+
 fn run(
     scene_name: &str,
     out: Option<PathBuf>,
     frames: Option<usize>,
     threads: Option<usize>,
     set: &[String],
-    format: Option<MeshFormat>,
-    quiet: bool,
-    preview: Option<usize>,
+    flags: RunFlags,
 ) -> Result<(), String> {
+    let RunFlags {
+        format,
+        quiet,
+        preview,
+        certify,
+    } = flags;
     if let Some(n) = threads {
         if n == 0 {
             return Err("--threads must be ≥ 1".into());
@@ -221,25 +293,34 @@ fn run(
         out_dir: out_dir.clone(),
         frames,
         format,
+        certify,
     };
-    let summary = run_scene(&loaded, &options, &stop, &mut |stats, _| {
-        let elapsed = started.elapsed().as_secs_f64().max(1e-9);
-        bar.set_position(stats.frame as u64);
-        bar.set_message(format!(
-            "t = {:.3} s  {:.2} frames/s  {} iterations  stretch {:.3}",
-            stats.time,
-            stats.frame as f64 / elapsed,
-            stats.iterations,
-            stats.max_stretch
-        ));
-        if let Some(p) = previewer.as_mut() {
-            let mesh = out_dir.join(format!("frame_{:05}.{frame_ext}", stats.frame));
-            if let Err(e) = p.frame(stats.frame, stats.time, &mesh) {
-                bar.println(format!("warning: preview stopped: {e}"));
-                previewer = None;
+    let warn_bar = bar.clone();
+    let mut warn = move |w: String| warn_bar.suspend(|| eprintln!("warning: {w}"));
+    let summary = run_scene_with_warnings(
+        &loaded,
+        &options,
+        &stop,
+        &mut |stats, _| {
+            let elapsed = started.elapsed().as_secs_f64().max(1e-9);
+            bar.set_position(stats.frame as u64);
+            bar.set_message(format!(
+                "t = {:.3} s  {:.2} frames/s  {} iterations  stretch {:.3}",
+                stats.time,
+                stats.frame as f64 / elapsed,
+                stats.iterations,
+                stats.max_stretch
+            ));
+            if let Some(p) = previewer.as_mut() {
+                let mesh = out_dir.join(format!("frame_{:05}.{frame_ext}", stats.frame));
+                if let Err(e) = p.frame(stats.frame, stats.time, &mesh) {
+                    bar.println(format!("warning: preview stopped: {e}"));
+                    previewer = None;
+                }
             }
-        }
-    })
+        },
+        &mut warn,
+    )
     .map_err(|e| e.to_string())?;
     bar.finish_and_clear();
     if let Some(p) = previewer {

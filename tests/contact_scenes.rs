@@ -1,0 +1,228 @@
+//! The self-contact scenes (issue #3): each loads, builds intersection-free and takes a step at
+//! ci quality; `run --certify` writes the certificate on every line of `stats.jsonl`; and, once
+//! the solver has self-contact, no frame of the multi-layer and impact scenes intersects.
+
+mod common;
+use common::{pericloth_cli, temp_dir};
+use pericloth::io::{read_stats, FrameStats};
+use pericloth::run::{run_scene, RunOptions, CERTIFY_KEYS, STEP_STATS_KEYS};
+use pericloth::scene::{self, InitialCheck};
+use pericloth::solver::Solver;
+use std::sync::atomic::AtomicBool;
+
+/// The scenes of issue #3 and the overrides they are checked with.
+const CONTACT_SCENES: &[(&str, &[&str])] = &[
+    ("cloth-over-ball", &[]),
+    ("cloth-over-ball", &["layers=3"]),
+    ("cloth-over-ball", &["layers=6"]),
+    ("cloth-on-table", &[]),
+    ("shooting-shell", &[]),
+    ("cloth-pile", &[]),
+    ("twisting-cylinder", &[]),
+];
+
+fn load(name: &str, sets: &[&str]) -> scene::LoadedScene {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    scene::load(name, &sets).unwrap_or_else(|e| panic!("{name} {sets:?}: {e}"))
+}
+
+#[test]
+fn every_contact_scene_builds_intersection_free_and_steps_at_ci() {
+    for &(name, extra) in CONTACT_SCENES {
+        let mut sets = vec!["quality=ci"];
+        sets.extend_from_slice(extra);
+        let loaded = load(name, &sets);
+        assert!(
+            loaded.scene.solver.contact.enabled,
+            "{name}: self-contact is on by default"
+        );
+        let built = loaded.build().unwrap();
+        assert_eq!(
+            loaded.check_initial_intersections(&built).unwrap(),
+            InitialCheck::Clean,
+            "{name} {extra:?}"
+        );
+        let vertices = built.model.vertex_count();
+        let layers = loaded.scene.layers.unwrap_or(1);
+        assert!(
+            vertices <= 600 * layers,
+            "{name} {extra:?}: {vertices} vertices is too many for ci"
+        );
+        assert!(loaded.scene.output.frames <= 8, "{name}: ci has few frames");
+        let (model, mut state) = (built.model, built.state);
+        let mut solver = Solver::new(&model, loaded.scene.solver_params(), &state);
+        solver.step(&model, &mut state).unwrap();
+        assert!(state.positions.iter().all(|p| p.is_finite()), "{name}");
+    }
+}
+
+#[test]
+fn stacked_layers_start_apart_beyond_a_few_thicknesses() {
+    for layers in [3, 6] {
+        let loaded = load("cloth-over-ball", &[&format!("layers={layers}")]);
+        let m = &loaded.scene.membranes[0];
+        assert!(
+            m.layer_gap > 4.0 * m.thickness && m.layer_gap < 0.05,
+            "gap {} for ξ {}",
+            m.layer_gap,
+            m.thickness
+        );
+        let built = loaded.build().unwrap();
+        assert_eq!(built.membranes.len(), layers);
+        assert_eq!(built.membranes[layers - 1].layer, layers - 1);
+    }
+}
+
+#[test]
+fn presets_have_the_sizes_they_promise() {
+    let count = |name: &str, sets: &[&str]| load(name, sets).build().unwrap().model.vertex_count();
+    assert_eq!(count("cloth-over-ball", &["quality=drop2500"]), 2500);
+    let drop = load("cloth-over-ball", &["quality=drop2500"]);
+    match &drop.scene.membranes[0].mesh {
+        scene::MeshSource::Grid { size, .. } => assert_eq!(*size, [1.0, 1.0]),
+        other => panic!("{other:?}"),
+    }
+    assert!(drop.scene.solver.contact.enabled);
+    let bench = load("cloth-over-ball", &["quality=bench10k"]);
+    match &bench.scene.membranes[0].mesh {
+        scene::MeshSource::Grid { resolution, .. } => assert_eq!(*resolution, [100, 100]),
+        other => panic!("{other:?}"),
+    }
+    // the shell is Spot except at ci, where an icosphere stands in
+    let shell = load("shooting-shell", &[]);
+    assert!(matches!(
+        &shell.scene.membranes[0].mesh,
+        scene::MeshSource::File { path } if path == "builtin:spot"
+    ));
+    assert_eq!(shell.scene.membranes[0].velocity.z, -15.0);
+    let ci = load("shooting-shell", &["quality=ci"]);
+    assert!(matches!(
+        ci.scene.membranes[0].mesh,
+        scene::MeshSource::Sphere { .. }
+    ));
+    for name in ["cloth-on-table", "shooting-shell", "cloth-pile"] {
+        for quality in scene::QUALITIES {
+            load(name, &[&format!("quality={quality}")]);
+        }
+    }
+}
+
+fn run_ci(name: &str, extra: &[&str], frames: usize, certify: bool) -> Vec<FrameStats> {
+    let dir = temp_dir("contact-scenes", &format!("{name}-{}", extra.join("-")));
+    let mut sets = vec!["quality=ci"];
+    sets.extend_from_slice(extra);
+    let loaded = load(name, &sets);
+    let options = RunOptions {
+        out_dir: dir.clone(),
+        frames: Some(frames),
+        certify,
+        ..Default::default()
+    };
+    run_scene(&loaded, &options, &AtomicBool::new(false), &mut |_, _| {})
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    let stats = read_stats(&dir.join("stats.jsonl")).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    stats
+}
+
+#[test]
+fn certify_writes_the_certificate_on_every_line_and_step_counters_always() {
+    let stats = run_ci("cloth-over-ball", &["layers=2"], 2, true);
+    assert_eq!(stats.len(), 3);
+    for s in &stats {
+        for key in CERTIFY_KEYS.iter().chain(&STEP_STATS_KEYS) {
+            assert!(s.extra.contains_key(*key), "frame {}: no {key}", s.frame);
+        }
+        assert_eq!(s.extra["intersections"], 0, "frame {}", s.frame);
+        let d = s.extra["min_distance"].as_f64().unwrap();
+        assert!(d > 0.0 && d <= 0.0101, "frame {}: {d}", s.frame);
+    }
+    let plain = run_ci("cloth-over-ball", &[], 1, false);
+    for s in &plain {
+        for key in STEP_STATS_KEYS {
+            assert!(s.extra.contains_key(key), "frame {}: no {key}", s.frame);
+        }
+        for key in CERTIFY_KEYS {
+            assert!(!s.extra.contains_key(key), "frame {}: {key}", s.frame);
+        }
+    }
+}
+
+#[test]
+fn cli_certify_flag_and_scene_benchmark() {
+    let dir = temp_dir("contact-scenes", "cli");
+    let o = pericloth_cli()
+        .args(["run", "cloth-pile", "--set", "quality=ci", "--frames", "1"])
+        .args(["--quiet", "--certify", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = std::fs::read_to_string(dir.join("stats.jsonl")).unwrap();
+    assert_eq!(text.lines().count(), 2);
+    for line in text.lines() {
+        let v: serde_json::Value = serde_json::from_str(line).unwrap();
+        assert!(
+            v["intersections"].is_u64() && v["min_distance"].is_f64(),
+            "{line}"
+        );
+        assert!(
+            v["contact_pairs"].is_u64() && v["ccd_ms"].is_f64(),
+            "{line}"
+        );
+    }
+    let o = pericloth_cli()
+        .args(["bench", "--scene", "cloth-over-ball", "--quality", "ci"])
+        .args(["--frames", "1", "--threads", "1", "--json"])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    assert_eq!(v["threads"], 1);
+    assert_eq!(v["vertices"], 256);
+    let parts: f64 = [
+        "global_ms",
+        "broad_phase_ms",
+        "ccd_ms",
+        "local_ms",
+        "other_ms",
+    ]
+    .iter()
+    .map(|k| v[*k].as_f64().unwrap())
+    .sum();
+    let total = v["ms_per_frame"].as_f64().unwrap();
+    assert!(
+        total > 0.0 && (parts - total).abs() <= 1e-6 * total.max(1.0),
+        "{v}"
+    );
+    assert!(v["iterations_per_step"].as_f64().unwrap() >= 1.0);
+    let o = pericloth_cli().args(["bench", "--json"]).output().unwrap();
+    assert!(!o.status.success());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// Runs `name` at ci for `frames` frames with `--certify`: no frame may intersect.
+fn assert_no_frame_intersects(name: &str, extra: &[&str], frames: usize) {
+    for s in run_ci(name, extra, frames, true) {
+        assert_eq!(
+            s.extra["intersections"], 0,
+            "{name} {extra:?}: frame {} intersects",
+            s.frame
+        );
+    }
+}
+
+#[test]
+#[ignore = "needs self-contact in the solver (issue #3)"]
+fn three_layers_over_the_ball_never_intersect() {
+    // 0.4 s: the layers land on the ball and on each other (they cross in frame 9 without
+    // self-contact)
+    assert_no_frame_intersects("cloth-over-ball", &["layers=3"], 24);
+}
+
+#[test]
+#[ignore = "needs self-contact in the solver (issue #3)"]
+fn the_shot_shell_never_intersects_the_cloth() {
+    // the impact is in frame 1; without self-contact the shell is through the cloth by then
+    assert_no_frame_intersects("shooting-shell", &[], 4);
+}
