@@ -11,11 +11,13 @@
 mod build;
 pub mod motion;
 pub mod obstacle;
+pub mod sdf;
 pub mod weights;
 
 pub use build::{MembraneParams, ModelBuilder};
 pub use motion::RigidMotion;
 pub use obstacle::{Obstacle, Shape};
+pub use sdf::SignedDistanceGrid;
 
 use crate::material::{Material, StretchClamp};
 use crate::math::{Mat3, Real, Vec3};
