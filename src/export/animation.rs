@@ -22,7 +22,7 @@ pub struct Rigid {
 /// An obstacle as a mesh in its t = 0 placement and where it is at each frame.
 #[derive(Clone, Debug)]
 pub struct ObstacleTrack {
-    /// `sphere`, `box`, `capsule` or `ground`.
+    /// `sphere`, `box`, `capsule`, `mesh` or `ground`.
     pub kind: &'static str,
     /// Vertex positions at t = 0 [m].
     pub positions: Vec<[f32; 3]>,
@@ -131,7 +131,7 @@ fn track(o: &Obstacle, times: &[Real], bounds: &Bounds, spacing: Real) -> Option
             // other shapes)
             let fixed = Obstacle {
                 motion: Default::default(),
-                ..*o
+                ..o.clone()
             };
             let half = (bounds.radius() * 3.0).max(0.5);
             let g = ground_mesh(&fixed, 0.0, bounds.center(), half, spacing)?;
@@ -142,6 +142,7 @@ fn track(o: &Obstacle, times: &[Real], bounds: &Bounds, spacing: Real) -> Option
             let kind = match shape {
                 Shape::Sphere { .. } => "sphere",
                 Shape::Box { .. } => "box",
+                Shape::Mesh { .. } => "mesh",
                 _ => "capsule",
             };
             (kind, p, n, t)
@@ -200,7 +201,7 @@ mod tests {
         assert!((c - expected).length() < 1e-5, "{c} vs {expected}");
         let fixed = Obstacle {
             motion: RigidMotion::fixed(),
-            ..o
+            ..o.clone()
         };
         assert!(track(&fixed, &[0.0], &b, 0.1).unwrap().motion.is_none());
     }

@@ -1,11 +1,14 @@
-//! Analytic signed-distance obstacles (plane, sphere, box, capsule) with thickness, friction and
-//! scripted rigid motion. The solver keeps membrane vertices at distance ≥ `thickness`.
+//! Signed-distance obstacles (analytic plane, sphere, box, capsule; closed triangle meshes through
+//! a [`SignedDistanceGrid`]) with thickness, friction and scripted rigid motion. The solver keeps
+//! membrane vertices at distance ≥ `thickness`.
 
 use super::motion::RigidMotion;
+use super::sdf::SignedDistanceGrid;
 use crate::math::{Real, Vec3};
+use std::sync::Arc;
 
 /// The shape of an obstacle, in its t = 0 placement [m].
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub enum Shape {
     /// Half-space `{p : (p − point)·normal ≤ 0}` is solid.
     Plane {
@@ -37,12 +40,36 @@ pub enum Shape {
         /// Radius.
         radius: Real,
     },
+    /// Solid bounded by a closed triangle mesh, as a sampled signed distance field (shared, so
+    /// that cloning a model does not copy the grid). The grid holds the mesh for drawing.
+    Mesh {
+        /// The field, built from the mesh in its t = 0 placement.
+        grid: Arc<SignedDistanceGrid>,
+    },
 }
 
 impl Shape {
+    /// A mesh shape from its grid.
+    pub fn mesh(grid: SignedDistanceGrid) -> Shape {
+        Shape::Mesh {
+            grid: Arc::new(grid),
+        }
+    }
+
+    /// A bound `L ≥ ‖∇d‖` of the signed distance: 1 for the exact analytic distances,
+    /// [`SignedDistanceGrid::LIPSCHITZ`] for interpolated grids. Conservative advancement divides
+    /// its steps by it.
+    pub fn lipschitz(&self) -> Real {
+        match self {
+            Shape::Mesh { .. } => SignedDistanceGrid::LIPSCHITZ,
+            _ => 1.0,
+        }
+    }
+
     /// Signed distance (negative inside) and outward unit normal at `p`.
     pub fn signed_distance(&self, p: Vec3) -> (Real, Vec3) {
         match *self {
+            Shape::Mesh { ref grid } => grid.signed_distance(p),
             Shape::Plane { point, normal } => {
                 let n = normal.normalize();
                 ((p - point).dot(n), n)
@@ -94,8 +121,19 @@ fn box_distance(q: Vec3, h: Vec3) -> (Real, Vec3) {
     (dist, n)
 }
 
+/// Most conservative-advancement steps per vertex and obstacle; a path still approaching after
+/// that many counts as touching where it got to (the safe answer).
+pub const MAX_ADVANCEMENT_STEPS: usize = 64;
+
+/// How close to the thickened surface conservative advancement stops [m], for clearance `c`:
+/// a tenth of it (and at least 1 µm), so grazing paths end in a few steps.
+#[inline]
+pub fn advancement_tolerance(clearance: Real) -> Real {
+    (0.1 * clearance).max(1e-6)
+}
+
 /// A rigid obstacle the membranes collide with.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct Obstacle {
     /// Its shape at t = 0.
     pub shape: Shape,
@@ -114,6 +152,52 @@ impl Obstacle {
         let p0 = self.motion.inverse_apply(p, t);
         let (d, n0) = self.shape.signed_distance(p0);
         (d - self.thickness, self.motion.rotation(t) * n0)
+    }
+
+    /// The first fraction `s ∈ [0, 1]` of the step at which a vertex moving linearly from `a`
+    /// (time `t0`) to `b` (time `t1`) comes within `xi` (membrane thickness) plus the obstacle's
+    /// thickness of obstacle `o`, or `None` if it stays farther all step.
+    ///
+    /// Conservative advancement (Mirtich 1996; Tang et al. 2009 for deforming paths): in the
+    /// obstacle's body frame the vertex follows `q(s) = M(t(s))⁻¹ p(s)`, whose speed is bounded by
+    /// `L = ‖b − a‖ + Δt ‖v‖ + Δt |ω| r` (`r` bounds the distance from the moving rotation axis
+    /// point over the step). With `‖∇d‖ ≤ λ` ([`Shape::lipschitz`]) the distance
+    /// falls by at most `λ L Δs` over `Δs`, so the step `Δs = (d − clearance) / (λ L)` never skips
+    /// the thickened surface.
+    pub fn first_contact(&self, xi: Real, a: Vec3, b: Vec3, t0: Real, t1: Real) -> Option<Real> {
+        let m = &self.motion;
+        let dt = (t1 - t0).abs();
+        let obstacle_travel = m.velocity.length() * dt;
+        let spin = if m.axis.length_squared() > 0.0 {
+            m.angular_velocity.abs()
+        } else {
+            0.0
+        };
+        let r = (a - m.apply(m.center, t0))
+            .length()
+            .max((b - m.apply(m.center, t1)).length())
+            + obstacle_travel;
+        let speed = (b - a).length() + obstacle_travel + spin * dt * r;
+        let rate = self.shape.lipschitz() * speed;
+        let clearance = self.thickness + xi;
+        let tolerance = advancement_tolerance(clearance);
+        let mut s: Real = 0.0;
+        for _ in 0..MAX_ADVANCEMENT_STEPS {
+            let t = t0 + s * (t1 - t0);
+            let q = m.inverse_apply(a + (b - a) * s, t);
+            let gap = self.shape.signed_distance(q).0 - clearance;
+            if !gap.is_finite() || gap <= tolerance {
+                return Some(s);
+            }
+            if !(rate > 0.0) {
+                return None;
+            }
+            s += gap / rate;
+            if s >= 1.0 {
+                return None;
+            }
+        }
+        Some(s)
     }
 }
 

@@ -1,6 +1,7 @@
 //! What the rasteriser draws: triangle meshes with per-vertex normals and a material, built
 //! from the membranes of a frame and from the obstacles at the frame's time (spheres, boxes and
-//! capsules tessellated, planes as a large ground square with a grid).
+//! capsules tessellated, mesh obstacles as their triangle mesh, planes as a large ground square
+//! with a grid).
 
 use super::camera::Bounds;
 use crate::math::{Real, Vec3};
@@ -128,9 +129,10 @@ pub fn obstacle_bounds(obstacle: &Obstacle, t: Real) -> Bounds {
 /// Positions, normals and triangles of a tessellated shape.
 pub type MeshData = (Vec<V3>, Vec<V3>, Vec<[u32; 3]>);
 
-/// The mesh of a sphere, box or capsule at its t = 0 placement: positions, normals, triangles
-/// (counter-clockwise seen from outside). `detail` is the number of segments around a circle.
-/// `None` for a plane, which has no finite mesh (see [`ground_mesh`]).
+/// The mesh of a sphere, box, capsule or mesh obstacle at its t = 0 placement: positions,
+/// normals, triangles (counter-clockwise seen from outside). `detail` is the number of segments
+/// around a circle (mesh obstacles are drawn as they are). `None` for a plane, which has no
+/// finite mesh (see [`ground_mesh`]).
 pub fn tessellate(shape: &Shape, detail: usize) -> Option<MeshData> {
     let detail = detail.max(6);
     match *shape {
@@ -151,7 +153,29 @@ pub fn tessellate(shape: &Shape, detail: usize) -> Option<MeshData> {
             center,
             half_extents,
         } => Some(box_mesh(center.as_vec3(), half_extents.as_vec3())),
+        Shape::Mesh { ref grid } => Some(surface_mesh(grid.mesh())),
     }
+}
+
+/// A closed triangle mesh with area-weighted normals, wound counter-clockwise seen from outside
+/// (flipped when its signed volume is negative).
+fn surface_mesh(mesh: &crate::mesh::TriMesh) -> MeshData {
+    let volume: Real = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
+            a.dot(b.cross(c))
+        })
+        .sum();
+    let positions: Vec<V3> = mesh.positions.iter().map(|p| p.as_vec3()).collect();
+    let triangles: Vec<[u32; 3]> = if volume < 0.0 {
+        mesh.triangles.iter().map(|&[a, b, c]| [a, c, b]).collect()
+    } else {
+        mesh.triangles.clone()
+    };
+    let normals = vertex_normals(&positions, &triangles);
+    (positions, normals, triangles)
 }
 
 /// A sphere-swept segment `a`–`b` (a sphere when `a == b`): two hemispheres joined by a

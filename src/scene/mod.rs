@@ -121,6 +121,7 @@ pub fn resolve(
     for (k, v) in assignments {
         overrides::set_path(&mut value, &k, v).map_err(|e| Error::Scene(format!("--set {e}")))?;
     }
+    absolute_obstacle_meshes(&mut value, &base_dir);
     let resolved = toml::to_string(&value)
         .map_err(|e| Error::Scene(format!("{source}: cannot write the resolved scene: {e}")))?;
     let scene: Scene = toml::from_str(&resolved)
@@ -133,6 +134,29 @@ pub fn resolve(
         resolved,
         base_dir,
     })
+}
+
+/// Rewrites relative `mesh` paths of mesh obstacles as absolute ones (from `base_dir`), so that
+/// the resolved scene written next to a run (read back by `render` and `export`, whose base is
+/// the run directory) still finds them. `builtin:` names are left alone.
+fn absolute_obstacle_meshes(value: &mut Value, base_dir: &Path) {
+    let Some(Value::Array(obstacles)) = value.get_mut("obstacle") else {
+        return;
+    };
+    for o in obstacles.iter_mut().filter_map(Value::as_table_mut) {
+        let Some(Value::String(path)) = o.get("mesh") else {
+            continue;
+        };
+        if path.starts_with(spec::BUILTIN_PREFIX) || Path::new(path).is_absolute() {
+            continue;
+        }
+        let joined = base_dir.join(path);
+        let absolute = std::path::absolute(&joined).unwrap_or(joined);
+        o.insert(
+            "mesh".into(),
+            Value::String(absolute.to_string_lossy().into_owned()),
+        );
+    }
 }
 
 trait MessageWithKey {
@@ -193,7 +217,7 @@ impl LoadedScene {
         }
         for (k, o) in scene.obstacles.iter().enumerate() {
             let obstacle = o
-                .to_obstacle()
+                .to_obstacle_in(&self.base_dir)
                 .map_err(|e| Error::Scene(format!("obstacle.{k}: {e}")))?;
             builder.add_obstacle(obstacle);
         }

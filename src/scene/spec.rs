@@ -5,10 +5,11 @@ use crate::io::MeshFormat;
 use crate::material::{Material, StretchClamp};
 use crate::math::{Mat3, Real, Vec3};
 use crate::mesh::{generators, TriMesh};
-use crate::model::{MembraneParams, Obstacle, RigidMotion, Shape};
+use crate::model::{sdf, MembraneParams, Obstacle, RigidMotion, Shape, SignedDistanceGrid};
 use crate::solver::SolverParams;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 
 /// Named vertex groups of a generated mesh (`edge-z-min`, `ring-top`, …).
 pub type Groups = BTreeMap<String, Vec<usize>>;
@@ -85,7 +86,7 @@ impl Scene {
             }
         }
         for (k, o) in self.obstacles.iter().enumerate() {
-            o.to_obstacle().map_err(|e| format!("obstacle.{k}: {e}"))?;
+            o.check().map_err(|e| format!("obstacle.{k}: {e}"))?;
         }
         Ok(())
     }
@@ -554,12 +555,24 @@ impl MembraneSpec {
 
 /// A rigid obstacle as written in a scene: `shape` names the kind and decides which of the
 /// geometric keys are needed (plane: `point`, `normal`; sphere: `center`, `radius`; box:
-/// `center`, `half_extents`; capsule: `a`, `b`, `radius`).
+/// `center`, `half_extents`; capsule: `a`, `b`, `radius`; mesh: `mesh`, optionally `transform`
+/// and `resolution`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleSpec {
-    /// `plane`, `sphere`, `box` or `capsule`.
+    /// `plane`, `sphere`, `box`, `capsule` or `mesh`.
     pub shape: String,
+    /// Mesh: a closed OBJ/PLY surface, a path relative to the scene file's directory (or
+    /// absolute), or `builtin:NAME` for a mesh compiled into the program ([`BUILTIN_MESHES`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub mesh: Option<String>,
+    /// Mesh: placement of the file's coordinates (scale, rotations, translation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub transform: Option<Transform>,
+    /// Mesh: cells of the signed distance grid along the longest side of the mesh's box
+    /// (default [`sdf::DEFAULT_RESOLUTION`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resolution: Option<usize>,
     /// Plane: a point on it.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub point: Option<Vec3>,
@@ -592,14 +605,106 @@ pub struct ObstacleSpec {
     pub motion: RigidMotion,
 }
 
+/// Meshes compiled into the program, for `mesh = "builtin:NAME"` (so that built-in scenes and
+/// an installed binary need no asset files).
+pub const BUILTIN_MESHES: &[(&str, &str)] =
+    &[("spot", include_str!("../../assets/meshes/spot.obj"))];
+
+/// Prefix of built-in mesh names in `mesh = "…"`.
+pub const BUILTIN_PREFIX: &str = "builtin:";
+
 impl ObstacleSpec {
-    /// The model's obstacle; the message names a missing or bad key.
+    /// Checks the keys without reading mesh files or building grids (scene validation).
+    pub fn check(&self) -> Result<(), String> {
+        if self.shape != "mesh" {
+            return self.to_obstacle_in(Path::new("")).map(|_| ());
+        }
+        let path = self.mesh.as_deref().unwrap_or("");
+        if path.is_empty() {
+            return Err("a mesh needs `mesh` (a file path or `builtin:NAME`)".into());
+        }
+        if let Some(name) = path.strip_prefix(BUILTIN_PREFIX) {
+            builtin_mesh(name)?;
+        }
+        let resolution = self.resolution.unwrap_or(sdf::DEFAULT_RESOLUTION);
+        if !(sdf::MIN_RESOLUTION..=sdf::MAX_RESOLUTION).contains(&resolution) {
+            return Err(format!(
+                "resolution must be in {}..={}, got {resolution}",
+                sdf::MIN_RESOLUTION,
+                sdf::MAX_RESOLUTION
+            ));
+        }
+        let transform = self.transform.unwrap_or_default();
+        if !(transform.scale.is_finite() && transform.scale > 0.0) {
+            return Err(format!(
+                "transform.scale must be > 0, got {}",
+                transform.scale
+            ));
+        }
+        if !(transform.translate.is_finite() && transform.rotate.iter().all(|a| a.is_finite())) {
+            return Err("transform.rotate and transform.translate must be finite".into());
+        }
+        if !(self.thickness >= 0.0 && self.friction >= 0.0) {
+            return Err("thickness and friction must be ≥ 0".into());
+        }
+        Ok(())
+    }
+
+    /// Where a mesh obstacle's file is, relative paths taken from `base_dir`; `None` for
+    /// analytic shapes and built-in meshes.
+    pub fn mesh_path(&self, base_dir: &Path) -> Option<PathBuf> {
+        let path = self.mesh.as_deref()?;
+        if self.shape != "mesh" || path.starts_with(BUILTIN_PREFIX) {
+            return None;
+        }
+        Some(if Path::new(path).is_absolute() {
+            PathBuf::from(path)
+        } else {
+            base_dir.join(path)
+        })
+    }
+
+    /// The placed surface of a mesh obstacle: read (file or built-in), validated, transformed.
+    pub fn load_mesh(&self, base_dir: &Path) -> Result<(TriMesh, String), String> {
+        let path = self.mesh.as_deref().unwrap_or("");
+        let (mesh, source) = if let Some(name) = path.strip_prefix(BUILTIN_PREFIX) {
+            let text = builtin_mesh(name)?;
+            let mesh = crate::mesh::obj::parse_obj(text, path).map_err(|e| e.to_string())?;
+            (mesh, path.to_string())
+        } else {
+            let full = self
+                .mesh_path(base_dir)
+                .ok_or("a mesh needs `mesh` (a file path or `builtin:NAME`)")?;
+            let source = full.display().to_string();
+            let mut mesh = crate::mesh::load(&full).map_err(|e| format!("mesh: {e}"))?;
+            mesh.remove_unreferenced_vertices();
+            (mesh, source)
+        };
+        Ok((self.transform.unwrap_or_default().apply(&mesh), source))
+    }
+
+    /// The model's obstacle, mesh files looked up relative to the current directory.
     pub fn to_obstacle(&self) -> Result<Obstacle, String> {
+        self.to_obstacle_in(Path::new(""))
+    }
+
+    /// The model's obstacle, relative mesh paths taken from `base_dir` (the scene file's
+    /// directory); the message names a missing or bad key, or the mesh file.
+    pub fn to_obstacle_in(&self, base_dir: &Path) -> Result<Obstacle, String> {
         fn need<T: Copy>(v: Option<T>, shape: &str, key: &str) -> Result<T, String> {
             v.ok_or_else(|| format!("a {shape} needs `{key}`"))
         }
         let s = self.shape.as_str();
         let shape = match s {
+            "mesh" => {
+                self.check()?;
+                let (mesh, source) = self.load_mesh(base_dir)?;
+                let resolution = self.resolution.unwrap_or(sdf::DEFAULT_RESOLUTION);
+                let padding = self.thickness + default_thickness();
+                let grid = SignedDistanceGrid::build(&mesh, resolution, padding, &source)
+                    .map_err(|e| format!("mesh: {e}"))?;
+                Shape::mesh(grid)
+            }
             "plane" => Shape::Plane {
                 point: need(self.point, s, "point")?,
                 normal: need(self.normal, s, "normal")?,
@@ -619,7 +724,7 @@ impl ObstacleSpec {
             },
             other => {
                 return Err(format!(
-                    "unknown shape `{other}` (plane, sphere, box, capsule)"
+                    "unknown shape `{other}` (plane, sphere, box, capsule, mesh)"
                 ))
             }
         };
@@ -649,4 +754,22 @@ impl ObstacleSpec {
             motion: self.motion,
         })
     }
+}
+
+/// The text of a built-in mesh (`builtin:NAME`).
+fn builtin_mesh(name: &str) -> Result<&'static str, String> {
+    BUILTIN_MESHES
+        .iter()
+        .find(|(n, _)| *n == name)
+        .map(|(_, text)| *text)
+        .ok_or_else(|| {
+            let known: Vec<String> = BUILTIN_MESHES
+                .iter()
+                .map(|(n, _)| format!("{BUILTIN_PREFIX}{n}"))
+                .collect();
+            format!(
+                "unknown built-in mesh `{BUILTIN_PREFIX}{name}` (there is: {})",
+                known.join(", ")
+            )
+        })
 }

@@ -1,5 +1,7 @@
 //! Local step for rigid obstacles: keep every free vertex at distance ≥ thickness from each
-//! obstacle (projection onto the thickened surface), then Coulomb friction at the end of a step.
+//! obstacle (projection onto the thickened surface; [`project_obstacles_swept`] also stops
+//! vertices that would pass through an obstacle within the step), then Coulomb friction at the
+//! end of a step.
 //! Self-contact (issue #3) is a further local step after this one.
 
 use crate::math::{Mat3, Real, Vec3};
@@ -53,32 +55,111 @@ pub fn project_obstacles(model: &Model, y: &mut [Vec3], contacts: &mut [Obstacle
             if model.kinematic[i] {
                 return;
             }
-            let xi = model.membrane(i).thickness;
-            // a few rounds so that a vertex between two obstacles satisfies both when it can
-            for _ in 0..3 {
-                let mut pushed = false;
-                for o in &model.obstacles {
-                    let (d, n) = o.distance_at(*p, t);
-                    let d = d - xi;
-                    if d < 0.0 {
-                        *p -= n * d;
-                        pushed = true;
-                    }
-                }
-                if !pushed {
-                    break;
-                }
-            }
-            for (k, o) in model.obstacles.iter().enumerate() {
-                let (d, n) = o.distance_at(*p, t);
-                if d - xi <= touching_tolerance(o.thickness + xi) {
-                    *c = ObstacleContact {
-                        obstacle: k as u32 + 1,
-                        normal: n,
-                    };
-                }
-            }
+            *c = project_vertex(model, model.membrane(i).thickness, p, t);
         });
+}
+
+/// The static projection of one free vertex of membrane thickness `xi` at time `t`, and the
+/// obstacle it then rests on.
+fn project_vertex(model: &Model, xi: Real, p: &mut Vec3, t: Real) -> ObstacleContact {
+    // a few rounds so that a vertex between two obstacles satisfies both when it can
+    for _ in 0..3 {
+        let mut pushed = false;
+        for o in &model.obstacles {
+            let (d, n) = o.distance_at(*p, t);
+            let d = d - xi;
+            if d < 0.0 {
+                *p -= n * d;
+                pushed = true;
+            }
+        }
+        if !pushed {
+            break;
+        }
+    }
+    let mut contact = ObstacleContact::default();
+    for (k, o) in model.obstacles.iter().enumerate() {
+        let (d, n) = o.distance_at(*p, t);
+        if d - xi <= touching_tolerance(o.thickness + xi) {
+            contact = ObstacleContact {
+                obstacle: k as u32 + 1,
+                normal: n,
+            };
+        }
+    }
+    contact
+}
+
+/// Swept (continuous) obstacle projection: like [`project_obstacles`], but a free vertex that
+/// moves from `start[i]` (time `t0`, the step's start) to `y[i]` (time `t1`) and reaches a
+/// thickened obstacle on the way ([`Obstacle::first_contact`](crate::model::Obstacle::first_contact), the earliest over all obstacles) is first
+/// put back on the side it came from: at the contact point carried by the obstacle's motion to
+/// `t1`, plus the rest of its displacement without its component into the obstacle (so it can
+/// slide). That displacement is swept again against the obstacles at `t1` (a slide over a thin
+/// edge stops there), then the static projection of [`project_obstacles`] runs at `t1` and
+/// records the contacts in the same way. A fast vertex therefore cannot tunnel through a thin
+/// or small obstacle within one step, which the static projection allows.
+///
+/// Meant to replace the call of [`project_obstacles`] in the local step (the predictor's and the
+/// iteration's), with `start` the positions at the step's start.
+// not yet called by `Solver::step` (the lead wires it in); used by the tests until then
+#[cfg_attr(not(test), allow(dead_code))]
+pub fn project_obstacles_swept(
+    model: &Model,
+    start: &[Vec3],
+    y: &mut [Vec3],
+    contacts: &mut [ObstacleContact],
+    t0: Real,
+    t1: Real,
+) {
+    if model.obstacles.is_empty() {
+        return;
+    }
+    y.par_iter_mut()
+        .zip(contacts.par_iter_mut())
+        .enumerate()
+        .for_each(|(i, (p, c))| {
+            *c = ObstacleContact::default();
+            if model.kinematic[i] {
+                return;
+            }
+            let xi = model.membrane(i).thickness;
+            if let Some((s, k)) = earliest_contact(model, xi, start[i], *p, t0, t1) {
+                let o = &model.obstacles[k];
+                let ts = t0 + s * (t1 - t0);
+                let body = o.motion.inverse_apply(start[i] + (*p - start[i]) * s, ts);
+                let (_, n0) = o.shape.signed_distance(body);
+                let q = o.motion.apply(body, t1);
+                let n = o.motion.rotation(t1) * n0;
+                let rest = *p - q;
+                let slide = rest - n * rest.dot(n).min(0.0);
+                // the slide, swept against the obstacles as they are at t1
+                let f = earliest_contact(model, xi, q, q + slide, t1, t1).map_or(1.0, |(f, _)| f);
+                *p = q + slide * f;
+            }
+            *c = project_vertex(model, xi, p, t1);
+        });
+}
+
+/// The earliest [`Obstacle::first_contact`](crate::model::Obstacle::first_contact) over all obstacles: `(s, obstacle index)`.
+#[cfg_attr(not(test), allow(dead_code))]
+fn earliest_contact(
+    model: &Model,
+    xi: Real,
+    a: Vec3,
+    b: Vec3,
+    t0: Real,
+    t1: Real,
+) -> Option<(Real, usize)> {
+    let mut best: Option<(Real, usize)> = None;
+    for (k, o) in model.obstacles.iter().enumerate() {
+        if let Some(s) = o.first_contact(xi, a, b, t0, t1) {
+            if best.is_none_or(|(b, _)| s < b) {
+                best = Some((s, k));
+            }
+        }
+    }
+    best
 }
 
 /// Distance from the thickened surface below which a vertex counts as resting on it [m].
