@@ -11,7 +11,7 @@
 //!    [`point_triangle_distance`] over its list. A node whose distance is below `BAND_CELLS · h`
 //!    is exact there (its nearest triangle's grown box contains it).
 //! 3. *Propagation.* The remaining nodes, wave after wave from the band outwards, take the
-//!    nearest of the triangles nearest to their 26 neighbours, evaluated exactly at the node
+//!    nearest of the triangles nearest to their 6 face neighbours, evaluated exactly at the node
 //!    (the closest-triangle propagation of Bridson's `makelevelset3`, done as a breadth-first
 //!    front instead of sweeps so that each wave is one parallel kernel). Far from the surface
 //!    this can pick a triangle that is not the nearest one, so the value there is an upper bound
@@ -53,7 +53,7 @@ pub const MAX_RESOLUTION: usize = 1024;
 /// Cells of padding around the mesh's box, on top of the clearance.
 pub const PAD_CELLS: usize = 4;
 /// Half-width of the exact narrow band around each triangle, in cells.
-pub const BAND_CELLS: Real = 2.0;
+pub const BAND_CELLS: Real = 1.5;
 /// Refuse grids with more nodes than this (about 1.5 GB of node data).
 const MAX_NODES: usize = 1 << 27;
 const NONE: u32 = u32::MAX;
@@ -388,10 +388,14 @@ impl SignedDistanceGrid {
             .into_par_iter()
             .filter(|&n| !known[n as usize] && self.has_known_neighbor(n, &known))
             .collect();
+        // the wave in which each node last took a new triangle (band nodes: wave 0); a node of
+        // wave w's front only needs the triangles of the neighbours that changed in wave w − 1
+        let mut stamp = vec![0u32; nodes];
+        let mut wave = 1u32;
         while !front.is_empty() {
             let updates: Vec<(Real, u32)> = front
                 .par_iter()
-                .map(|&n| self.best_of_neighbors(n, &known, &nearest))
+                .map(|&n| self.best_of_neighbors(n, &known, &nearest, &stamp, wave - 1, &sq))
                 .collect();
             let mut changed = Vec::new();
             for (&n, &(d, t)) in front.iter().zip(&updates) {
@@ -400,6 +404,7 @@ impl SignedDistanceGrid {
                     sq[n] = d;
                     nearest[n] = t;
                     known[n] = true;
+                    stamp[n] = wave;
                     changed.push(n as u32);
                 }
             }
@@ -418,6 +423,7 @@ impl SignedDistanceGrid {
             next.par_sort_unstable();
             next.dedup();
             front = next;
+            wave += 1;
         }
         let distance = sq.par_iter().map(|s| s.sqrt()).collect();
         (distance, nearest)
@@ -430,30 +436,30 @@ impl SignedDistanceGrid {
         self.node_position(i, j, k)
     }
 
-    /// Calls `f` with the index of each of the (up to 26) neighbours of node `n`.
+    /// Calls `f` with the index of each of the (up to 6) face neighbours of node `n`.
     #[inline]
     fn for_neighbors(&self, n: u32, mut f: impl FnMut(usize)) {
         let n = n as usize;
         let [nx, ny, nz] = self.dims;
         let (i, j, k) = (n % nx, (n / nx) % ny, n / (nx * ny));
-        for dk in -1i64..=1 {
-            let kk = k as i64 + dk;
-            if kk < 0 || kk >= nz as i64 {
-                continue;
-            }
-            for dj in -1i64..=1 {
-                let jj = j as i64 + dj;
-                if jj < 0 || jj >= ny as i64 {
-                    continue;
-                }
-                for di in -1i64..=1 {
-                    let ii = i as i64 + di;
-                    if ii < 0 || ii >= nx as i64 || (di == 0 && dj == 0 && dk == 0) {
-                        continue;
-                    }
-                    f(self.index(ii as usize, jj as usize, kk as usize));
-                }
-            }
+        let plane = nx * ny;
+        if i > 0 {
+            f(n - 1);
+        }
+        if i + 1 < nx {
+            f(n + 1);
+        }
+        if j > 0 {
+            f(n - nx);
+        }
+        if j + 1 < ny {
+            f(n + nx);
+        }
+        if k > 0 {
+            f(n - plane);
+        }
+        if k + 1 < nz {
+            f(n + plane);
         }
     }
 
@@ -463,23 +469,25 @@ impl SignedDistanceGrid {
         any
     }
 
-    /// The nearest, at node `n`, of its own candidate and its known neighbours' triangles
-    /// (squared distance, id).
-    fn best_of_neighbors(&self, n: u32, known: &[bool], nearest: &[u32]) -> (Real, u32) {
+    /// The nearest, at node `n`, of its own candidate and the triangles of its known neighbours
+    /// that changed in wave `previous` (squared distance, id).
+    fn best_of_neighbors(
+        &self,
+        n: u32,
+        known: &[bool],
+        nearest: &[u32],
+        stamp: &[u32],
+        previous: u32,
+        sq: &[Real],
+    ) -> (Real, u32) {
         let p = self.position_of(n as usize);
-        let mut seen = [NONE; 27];
-        let mut count = 0;
-        let mut best = (Real::INFINITY, NONE);
         let own = nearest[n as usize];
-        if own != NONE {
-            let [a, b, c] = self.triangle(own);
-            best = (point_triangle_distance(p, a, b, c).sq_distance, own);
-            seen[0] = own;
-            count = 1;
-        }
+        let mut best = (sq[n as usize], own);
+        let mut seen = [own; 7];
+        let mut count = 1;
         self.for_neighbors(n, |m| {
             let t = nearest[m];
-            if !known[m] || t == NONE || seen[..count].contains(&t) {
+            if !known[m] || stamp[m] != previous || t == NONE || seen[..count].contains(&t) {
                 return;
             }
             seen[count] = t;

@@ -399,7 +399,7 @@ mod tests {
             let inside = match *s {
                 Shape::Sphere { center, .. } | Shape::Box { center, .. } => center.as_vec3(),
                 Shape::Capsule { a, b, .. } => ((a + b) * 0.5).as_vec3(),
-                Shape::Plane { .. } => unreachable!(),
+                Shape::Plane { .. } | Shape::Mesh { .. } => unreachable!(),
             };
             check_outward(&p, &n, &t, inside);
             for tri in &t {
@@ -414,6 +414,35 @@ mod tests {
             8
         )
         .is_none());
+    }
+
+    #[test]
+    fn mesh_obstacles_are_drawn_outward_where_their_motion_puts_them() {
+        use crate::mesh::generators::sphere_shell;
+        use crate::model::SignedDistanceGrid;
+        let mut sphere = sphere_shell(0.3, 2);
+        // wound inwards on purpose: drawing flips it
+        for t in &mut sphere.triangles {
+            t.swap(1, 2);
+        }
+        let grid = SignedDistanceGrid::build(&sphere, 16, 0.0, "sphere").unwrap();
+        let o = Obstacle {
+            shape: Shape::mesh(grid),
+            thickness: 0.0,
+            friction: 0.0,
+            motion: RigidMotion {
+                velocity: Vec3::new(1.0, 0.0, 0.0),
+                ..Default::default()
+            },
+        };
+        let (p, n, t) = tessellate(&o.shape, 8).unwrap();
+        check_outward(&p, &n, &t, V3::ZERO);
+        let m = obstacle_mesh(&o, 2.0, 8).unwrap();
+        for (q, r) in m.positions.iter().zip(&sphere.positions) {
+            assert!((*q - (r.as_vec3() + V3::new(2.0, 0.0, 0.0))).length() < 1e-5);
+        }
+        let b = obstacle_bounds(&o, 2.0);
+        assert!((b.center() - Vec3::new(2.0, 0.0, 0.0)).length() < 1e-3);
     }
 
     #[test]

@@ -5,6 +5,7 @@
 //! Self-contact (issue #3) is a further local step after this one.
 
 use crate::math::{Mat3, Real, Vec3};
+use crate::model::obstacle::advancement_tolerance;
 use crate::model::Model;
 use rayon::prelude::*;
 
@@ -124,7 +125,7 @@ pub fn project_obstacles_swept(
                 return;
             }
             let xi = model.membrane(i).thickness;
-            if let Some((s, k)) = earliest_contact(model, xi, start[i], *p, t0, t1) {
+            if let Some((s, k)) = earliest_contact(model, xi, 1.0, start[i], *p, t0, t1) {
                 let o = &model.obstacles[k];
                 let ts = t0 + s * (t1 - t0);
                 let body = o.motion.inverse_apply(start[i] + (*p - start[i]) * s, ts);
@@ -133,19 +134,31 @@ pub fn project_obstacles_swept(
                 let n = o.motion.rotation(t1) * n0;
                 let rest = *p - q;
                 let slide = rest - n * rest.dot(n).min(0.0);
-                // the slide, swept against the obstacles as they are at t1
-                let f = earliest_contact(model, xi, q, q + slide, t1, t1).map_or(1.0, |(f, _)| f);
+                // the slide, swept against the obstacles as they are at t1; it starts on the
+                // thickened surface, so it is stopped only where it would come within half the
+                // clearance of an obstacle (across a thin edge, say), and the static projection
+                // below handles the rest from the right side
+                let f =
+                    earliest_contact(model, xi, 0.5, q, q + slide, t1, t1).map_or(1.0, |(f, _)| f);
                 *p = q + slide * f;
+                // advancement stops within its tolerance of the surface: land on it
+                let (d, n) = o.distance_at(*p, t1);
+                let d = d - xi;
+                if d < advancement_tolerance(o.thickness + xi) {
+                    *p -= n * d;
+                }
             }
             *c = project_vertex(model, xi, p, t1);
         });
 }
 
-/// The earliest [`Obstacle::first_contact`](crate::model::Obstacle::first_contact) over all obstacles: `(s, obstacle index)`.
+/// The earliest [`Obstacle::first_contact`](crate::model::Obstacle::first_contact) over all
+/// obstacles, `(s, obstacle index)`, for the clearance `fraction × (obstacle thickness + xi)`.
 #[cfg_attr(not(test), allow(dead_code))]
 fn earliest_contact(
     model: &Model,
     xi: Real,
+    fraction: Real,
     a: Vec3,
     b: Vec3,
     t0: Real,
@@ -153,6 +166,7 @@ fn earliest_contact(
 ) -> Option<(Real, usize)> {
     let mut best: Option<(Real, usize)> = None;
     for (k, o) in model.obstacles.iter().enumerate() {
+        let xi = fraction * (o.thickness + xi) - o.thickness;
         if let Some(s) = o.first_contact(xi, a, b, t0, t1) {
             if best.is_none_or(|(b, _)| s < b) {
                 best = Some((s, k));
@@ -220,4 +234,175 @@ pub fn apply_friction(
         })
         .collect();
     touching.iter().filter(|&&b| b).count()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::generators;
+    use crate::model::{
+        MembraneParams, ModelBuilder, Obstacle, RigidMotion, Shape, SignedDistanceGrid,
+    };
+
+    const XI: Real = 0.001;
+    const H: Real = 1.0 / 60.0;
+
+    fn model_with(shape: Shape, motion: RigidMotion) -> Model {
+        let mut b = ModelBuilder::new();
+        let params = MembraneParams {
+            thickness: XI,
+            ..Default::default()
+        };
+        b.add_membrane(&generators::rectangle_grid(0.01, 0.01, 3, 3), &params)
+            .unwrap();
+        b.add_obstacle(Obstacle {
+            shape,
+            thickness: 0.0,
+            friction: 0.0,
+            motion,
+        });
+        b.build().unwrap()
+    }
+
+    fn shapes() -> Vec<(&'static str, Shape)> {
+        vec![
+            (
+                "thin box",
+                Shape::Box {
+                    center: Vec3::ZERO,
+                    half_extents: Vec3::new(0.5, 0.002, 0.5),
+                },
+            ),
+            (
+                "small sphere",
+                Shape::Sphere {
+                    center: Vec3::ZERO,
+                    radius: 0.02,
+                },
+            ),
+            (
+                "mesh ball",
+                Shape::mesh(
+                    SignedDistanceGrid::build(&generators::sphere_shell(0.02, 3), 24, 0.01, "b")
+                        .unwrap(),
+                ),
+            ),
+        ]
+    }
+
+    /// Vertices shot downwards at 9 m/s through the obstacle within one step.
+    fn shot(model: &Model) -> (Vec<Vec3>, Vec<Vec3>) {
+        let start: Vec<Vec3> = model
+            .rest_positions
+            .iter()
+            .map(|p| *p + Vec3::new(0.0, 0.08, 0.0))
+            .collect();
+        let end = model
+            .rest_positions
+            .iter()
+            .map(|p| *p - Vec3::new(0.0, 0.07, 0.0))
+            .collect();
+        (start, end)
+    }
+
+    #[test]
+    fn the_static_projection_lets_fast_vertices_tunnel() {
+        for (name, shape) in shapes() {
+            let model = model_with(shape, RigidMotion::fixed());
+            let (_, mut y) = shot(&model);
+            let before = y.clone();
+            let mut contacts = vec![ObstacleContact::default(); y.len()];
+            project_obstacles(&model, &mut y, &mut contacts, H);
+            assert_eq!(
+                y, before,
+                "{name}: the end points are outside, nothing moves"
+            );
+            assert!(y.iter().all(|p| p.y < -0.05), "{name}: tunnelled");
+        }
+    }
+
+    #[test]
+    fn the_swept_projection_stops_them_on_the_side_they_came_from() {
+        for (name, shape) in shapes() {
+            let model = model_with(shape, RigidMotion::fixed());
+            let (start, mut y) = shot(&model);
+            let mut contacts = vec![ObstacleContact::default(); y.len()];
+            project_obstacles_swept(&model, &start, &mut y, &mut contacts, 0.0, H);
+            let o = &model.obstacles[0];
+            for (i, p) in y.iter().enumerate() {
+                let gap = o.distance_at(*p, H).0 - XI;
+                assert!(p.y > 0.0, "{name}: vertex {i} went through to {p}");
+                assert!(gap >= -1e-9, "{name}: vertex {i} inside ({gap})");
+                // off-centre vertices of the round shapes slide off along the tangent plane;
+                // the one hitting the top head-on (the centre, 4) and all on the box stay on it
+                // (on the faceted, interpolated ball the normal at the top tilts a little, so
+                // even the centre vertex slides a bit)
+                if name != "mesh ball" && (i == 4 || name == "thin box") {
+                    assert!(gap <= 0.2 * XI, "{name}: vertex {i} stopped early ({gap})");
+                    assert_eq!(contacts[i].obstacle, 1, "{name}: vertex {i}");
+                } else {
+                    continue;
+                }
+                assert!(contacts[i].normal.y > 0.5, "{name}: vertex {i}");
+            }
+        }
+    }
+
+    #[test]
+    fn swept_projection_handles_moving_obstacles_sliding_and_misses() {
+        // a thin box rising at 12 m/s sweeps through resting vertices within one step
+        let thin = Shape::Box {
+            center: Vec3::new(0.0, -0.05, 0.0),
+            half_extents: Vec3::new(0.5, 0.002, 0.5),
+        };
+        let rising = RigidMotion {
+            velocity: Vec3::new(0.0, 12.0, 0.0),
+            ..Default::default()
+        };
+        let model = model_with(thin.clone(), rising);
+        let start = model.rest_positions.clone();
+        let mut y = start.clone();
+        let mut contacts = vec![ObstacleContact::default(); y.len()];
+        project_obstacles(&model, &mut y.clone(), &mut contacts, H);
+        assert!(
+            contacts.iter().all(|c| c.obstacle == 0),
+            "the box is past them at t1"
+        );
+        project_obstacles_swept(&model, &start, &mut y, &mut contacts, 0.0, H);
+        let top = -0.05 + 12.0 * H + 0.002;
+        for p in &y {
+            assert!((p.y - (top + XI)).abs() < 0.2 * XI, "carried on top: {p}");
+        }
+        // resting on a fixed box and sliding along it: the slide is kept
+        let model = model_with(thin, RigidMotion::fixed());
+        let start: Vec<Vec3> = model
+            .rest_positions
+            .iter()
+            .map(|p| Vec3::new(p.x, -0.05 + 0.002 + XI, p.z))
+            .collect();
+        let mut y: Vec<Vec3> = start
+            .iter()
+            .map(|p| *p + Vec3::new(0.01, -0.001, 0.0))
+            .collect();
+        project_obstacles_swept(&model, &start, &mut y, &mut contacts, 0.0, H);
+        for (p, s) in y.iter().zip(&start) {
+            assert!(
+                (p.x - s.x - 0.01).abs() < 1e-9 && (p.y - s.y).abs() < 1e-9,
+                "{p}"
+            );
+        }
+        // paths beside a small sphere are left alone
+        let model = model_with(
+            Shape::Sphere {
+                center: Vec3::new(0.5, 0.0, 0.0),
+                radius: 0.02,
+            },
+            RigidMotion::fixed(),
+        );
+        let (start, mut y) = shot(&model);
+        let before = y.clone();
+        project_obstacles_swept(&model, &start, &mut y, &mut contacts, 0.0, H);
+        assert_eq!(y, before);
+        assert!(contacts.iter().all(|c| c.obstacle == 0));
+    }
 }
