@@ -189,7 +189,7 @@ impl Obstacle {
             if !gap.is_finite() || gap <= tolerance {
                 return Some(s);
             }
-            if !(rate > 0.0) {
+            if rate.is_nan() || rate <= 0.0 {
                 return None;
             }
             s += gap / rate;

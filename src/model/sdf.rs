@@ -520,9 +520,9 @@ impl SignedDistanceGrid {
             let first = ((lo - o) / self.cell).ceil().max(0.0) as usize;
             let last = ((hi - o) / self.cell).floor();
             if last < 0.0 {
-                return 1..=0;
+                return 0..0;
             }
-            first..=(last as usize).min(self.dims[a] - 1)
+            first..(last as usize + 1).min(self.dims[a])
         };
         // (line, triangle) pairs: line `ib + nb ic` meets the triangle's projected box
         let mut pairs: Vec<(u32, u32)> = (0..self.mesh.triangle_count())
