@@ -10,12 +10,17 @@
 //!    [`BAND_CELLS`]` · h`; each node takes the minimum of
 //!    [`point_triangle_distance`] over its list. A node whose distance is below `BAND_CELLS · h`
 //!    is exact there (its nearest triangle's grown box contains it).
-//! 3. *Propagation.* The remaining nodes, wave after wave from the band outwards, take the
-//!    nearest of the triangles nearest to their 6 face neighbours, evaluated exactly at the node
-//!    (the closest-triangle propagation of Bridson's `makelevelset3`, done as a breadth-first
-//!    front instead of sweeps so that each wave is one parallel kernel). Far from the surface
-//!    this can pick a triangle that is not the nearest one, so the value there is an upper bound
-//!    of the distance that is exact for convex shapes and very close to exact otherwise.
+//! 3. *Propagation.* The remaining nodes take, wave after wave from the band outwards, the
+//!    nearest (evaluated exactly at the node) of their own candidate and the triangles nearest
+//!    to their 6 face neighbours: the closest-triangle propagation of Bridson's `makelevelset3`,
+//!    done as event-driven waves instead of sweeps so that each wave is one parallel kernel. A
+//!    node is re-evaluated whenever a neighbour takes a new triangle (label-correcting: the
+//!    first front to reach a node need not carry its nearest triangle), until nothing improves.
+//!    Every value is the exact distance to *some* triangle, so an upper bound; far from the
+//!    surface the propagation can miss the nearest triangle, near it (where contact happens)
+//!    the values are exact or very close. Measured on `assets/meshes/spot.obj`: the
+//!    interpolated field is within 0.15 cell of the exact distance within 3 cells of the
+//!    surface (`tests/mesh_obstacle.rs`).
 //! 4. *Sign.* Along every grid line of each axis the crossings of the line with the triangles
 //!    are found with exact 2-D orientation predicates (`robust::orient2d`) and the top-left tie
 //!    rule of rasterisers, so a line through an edge or a vertex of a closed mesh crosses it
