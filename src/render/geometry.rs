@@ -1,6 +1,7 @@
 //! What the rasteriser draws: triangle meshes with per-vertex normals and a material, built
 //! from the membranes of a frame and from the obstacles at the frame's time (spheres, boxes and
-//! capsules tessellated, planes as a large ground square with a grid).
+//! capsules tessellated, mesh obstacles as their triangle mesh, planes as a large ground square
+//! with a grid).
 
 use super::camera::Bounds;
 use crate::math::{Real, Vec3};
@@ -128,9 +129,10 @@ pub fn obstacle_bounds(obstacle: &Obstacle, t: Real) -> Bounds {
 /// Positions, normals and triangles of a tessellated shape.
 pub type MeshData = (Vec<V3>, Vec<V3>, Vec<[u32; 3]>);
 
-/// The mesh of a sphere, box or capsule at its t = 0 placement: positions, normals, triangles
-/// (counter-clockwise seen from outside). `detail` is the number of segments around a circle.
-/// `None` for a plane, which has no finite mesh (see [`ground_mesh`]).
+/// The mesh of a sphere, box, capsule or mesh obstacle at its t = 0 placement: positions,
+/// normals, triangles (counter-clockwise seen from outside). `detail` is the number of segments
+/// around a circle (mesh obstacles are drawn as they are). `None` for a plane, which has no
+/// finite mesh (see [`ground_mesh`]).
 pub fn tessellate(shape: &Shape, detail: usize) -> Option<MeshData> {
     let detail = detail.max(6);
     match *shape {
@@ -151,7 +153,29 @@ pub fn tessellate(shape: &Shape, detail: usize) -> Option<MeshData> {
             center,
             half_extents,
         } => Some(box_mesh(center.as_vec3(), half_extents.as_vec3())),
+        Shape::Mesh { ref grid } => Some(surface_mesh(grid.mesh())),
     }
+}
+
+/// A closed triangle mesh with area-weighted normals, wound counter-clockwise seen from outside
+/// (flipped when its signed volume is negative).
+fn surface_mesh(mesh: &crate::mesh::TriMesh) -> MeshData {
+    let volume: Real = mesh
+        .triangles
+        .iter()
+        .map(|t| {
+            let [a, b, c] = t.map(|i| mesh.positions[i as usize]);
+            a.dot(b.cross(c))
+        })
+        .sum();
+    let positions: Vec<V3> = mesh.positions.iter().map(|p| p.as_vec3()).collect();
+    let triangles: Vec<[u32; 3]> = if volume < 0.0 {
+        mesh.triangles.iter().map(|&[a, b, c]| [a, c, b]).collect()
+    } else {
+        mesh.triangles.clone()
+    };
+    let normals = vertex_normals(&positions, &triangles);
+    (positions, normals, triangles)
 }
 
 /// A sphere-swept segment `a`–`b` (a sphere when `a == b`): two hemispheres joined by a
@@ -375,7 +399,7 @@ mod tests {
             let inside = match *s {
                 Shape::Sphere { center, .. } | Shape::Box { center, .. } => center.as_vec3(),
                 Shape::Capsule { a, b, .. } => ((a + b) * 0.5).as_vec3(),
-                Shape::Plane { .. } => unreachable!(),
+                Shape::Plane { .. } | Shape::Mesh { .. } => unreachable!(),
             };
             check_outward(&p, &n, &t, inside);
             for tri in &t {
@@ -390,6 +414,35 @@ mod tests {
             8
         )
         .is_none());
+    }
+
+    #[test]
+    fn mesh_obstacles_are_drawn_outward_where_their_motion_puts_them() {
+        use crate::mesh::generators::sphere_shell;
+        use crate::model::SignedDistanceGrid;
+        let mut sphere = sphere_shell(0.3, 2);
+        // wound inwards on purpose: drawing flips it
+        for t in &mut sphere.triangles {
+            t.swap(1, 2);
+        }
+        let grid = SignedDistanceGrid::build(&sphere, 16, 0.0, "sphere").unwrap();
+        let o = Obstacle {
+            shape: Shape::mesh(grid),
+            thickness: 0.0,
+            friction: 0.0,
+            motion: RigidMotion {
+                velocity: Vec3::new(1.0, 0.0, 0.0),
+                ..Default::default()
+            },
+        };
+        let (p, n, t) = tessellate(&o.shape, 8).unwrap();
+        check_outward(&p, &n, &t, V3::ZERO);
+        let m = obstacle_mesh(&o, 2.0, 8).unwrap();
+        for (q, r) in m.positions.iter().zip(&sphere.positions) {
+            assert!((*q - (r.as_vec3() + V3::new(2.0, 0.0, 0.0))).length() < 1e-5);
+        }
+        let b = obstacle_bounds(&o, 2.0);
+        assert!((b.center() - Vec3::new(2.0, 0.0, 0.0)).length() < 1e-3);
     }
 
     #[test]
