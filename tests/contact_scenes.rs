@@ -213,7 +213,6 @@ fn assert_no_frame_intersects(name: &str, extra: &[&str], frames: usize) {
 }
 
 #[test]
-#[ignore = "needs self-contact in the solver (issue #3)"]
 fn three_layers_over_the_ball_never_intersect() {
     // 0.4 s: the layers land on the ball and on each other (they cross in frame 9 without
     // self-contact)
@@ -221,7 +220,6 @@ fn three_layers_over_the_ball_never_intersect() {
 }
 
 #[test]
-#[ignore = "needs self-contact in the solver (issue #3)"]
 fn the_shot_shell_never_intersects_the_cloth() {
     // the impact is in frame 1; without self-contact the shell is through the cloth by then
     assert_no_frame_intersects("shooting-shell", &[], 4);

@@ -44,6 +44,8 @@ pub fn constrain_update(contact: &ObstacleContact, inverse_diagonal: &Mat3, delt
 
 /// Pushes free vertices out of the thickened obstacles at time `t` and records, per vertex, the
 /// obstacle it now rests on (distance within [`touching_tolerance`]), or none.
+/// (The solver calls [`project_obstacles_swept`]; this static form stays for comparison tests.)
+#[cfg_attr(not(test), allow(dead_code))]
 pub fn project_obstacles(model: &Model, y: &mut [Vec3], contacts: &mut [ObstacleContact], t: Real) {
     if model.obstacles.is_empty() {
         return;
@@ -104,7 +106,6 @@ fn project_vertex(model: &Model, xi: Real, p: &mut Vec3, t: Real) -> ObstacleCon
 /// Meant to replace the call of [`project_obstacles`] in the local step (the predictor's and the
 /// iteration's), with `start` the positions at the step's start.
 // not yet called by `Solver::step` (the lead wires it in); used by the tests until then
-#[cfg_attr(not(test), allow(dead_code))]
 pub fn project_obstacles_swept(
     model: &Model,
     start: &[Vec3],
@@ -154,7 +155,6 @@ pub fn project_obstacles_swept(
 
 /// The earliest [`Obstacle::first_contact`](crate::model::Obstacle::first_contact) over all
 /// obstacles, `(s, obstacle index)`, for the clearance `fraction × (obstacle thickness + xi)`.
-#[cfg_attr(not(test), allow(dead_code))]
 fn earliest_contact(
     model: &Model,
     xi: Real,

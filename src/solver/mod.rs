@@ -190,7 +190,11 @@ impl Solver {
         let clock = Instant::now();
         self.begin_step(model, state);
         let mut timings = StepTimings::default();
-        let begin = clock.elapsed().as_secs_f64();
+        // the predictor and obstacles count as global; the broad phase of begin_step is its own
+        let begin = clock.elapsed().as_secs_f64()
+            - self.self_contact.as_ref().map_or(0.0, |c| {
+                c.timings.broad_phase + c.timings.ccd + c.timings.local
+            });
 
         let mut report = StepReport::default();
         let frequency = self.params.contact.frequency;
@@ -204,7 +208,14 @@ impl Solver {
                 self.previous.copy_from_slice(&self.iterate);
             }
             let mut moved = self.global_iteration(model);
-            local::project_obstacles(model, &mut self.iterate, &mut self.contacts, t1);
+            local::project_obstacles_swept(
+                model,
+                &state.positions,
+                &mut self.iterate,
+                &mut self.contacts,
+                state.time,
+                t1,
+            );
             timings.global += clock.elapsed().as_secs_f64();
             if let Some(contact) = self.self_contact.as_mut() {
                 if moved.is_finite() {
@@ -270,7 +281,14 @@ impl Solver {
         let t1 = state.time + self.params.time_step;
         self.predict(model, state, t1);
         self.iterate.copy_from_slice(&self.predicted);
-        local::project_obstacles(model, &mut self.iterate, &mut self.contacts, t1);
+        local::project_obstacles_swept(
+            model,
+            &state.positions,
+            &mut self.iterate,
+            &mut self.contacts,
+            state.time,
+            t1,
+        );
         if let Some(contact) = self.self_contact.as_mut() {
             contact.begin_step(model, &state.positions, &self.predicted);
         }
