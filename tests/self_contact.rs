@@ -65,7 +65,7 @@ fn local_step_never_increases_its_objective() {
         })
         .collect();
     assert!(intersecting_pairs(&y, &model.triangles).is_empty());
-    let topo = ContactTopology::new(&model, 4.0, 0.1);
+    let mut topo = ContactTopology::new(&model, 4.0, 0.1);
     let boxes: Vec<Aabb> = y
         .iter()
         .map(|&p| Aabb::of_points(&[p]).inflated(0.01))

@@ -13,6 +13,7 @@
 //! per-pair functions, no IO, no printing.
 
 pub mod barrier;
+pub mod bvh;
 pub mod ccd;
 pub mod certify;
 pub mod clamp;

@@ -17,10 +17,11 @@
 //! than a refit would be.)
 
 use crate::contact::barrier::Barrier;
+use crate::contact::bvh::Bvh;
 use crate::contact::ccd::{edge_edge_ccd, point_triangle_ccd, AccdOptions};
 use crate::contact::certify::unique_edges;
 use crate::contact::distance::{edge_edge_distance, point_triangle_distance};
-use crate::contact::grid::{default_cell_size, overlapping_pairs, overlapping_pairs_between, Aabb};
+use crate::contact::grid::Aabb;
 use crate::math::{Real, Vec3};
 use crate::model::Model;
 use rayon::prelude::*;
@@ -153,6 +154,9 @@ pub struct ContactTopology {
     separation: Real,
     /// The largest reach `ξ + d̂` of any pair [m].
     pub max_reach: Real,
+    /// Hierarchies over the triangles and the edges (built at rest, refitted per query).
+    triangle_tree: Bvh,
+    edge_tree: Bvh,
 }
 
 impl ContactTopology {
@@ -160,14 +164,18 @@ impl ContactTopology {
     pub fn new(model: &Model, support_factor: Real, separation: Real) -> Self {
         let triangles = model.triangles.clone();
         let edges = unique_edges(&triangles);
+        fn centroids<const N: usize>(x: &[Vec3], prims: &[[u32; N]]) -> Vec<Vec3> {
+            prims
+                .iter()
+                .map(|p| p.iter().map(|&v| x[v as usize]).sum::<Vec3>() / N as Real)
+                .collect()
+        }
         let mut vertices: Vec<u32> = triangles.iter().flatten().copied().collect();
         vertices.sort_unstable();
         vertices.dedup();
         let membrane_thickness: Vec<Real> = model.membranes.iter().map(|m| m.thickness).collect();
         let max_thickness = membrane_thickness.iter().copied().fold(0.0, Real::max);
         ContactTopology {
-            triangles,
-            edges,
             vertices,
             membrane_friction: model.membranes.iter().map(|m| m.friction).collect(),
             membrane_thickness,
@@ -175,6 +183,10 @@ impl ContactTopology {
             support_factor,
             separation,
             max_reach: max_thickness * (1.0 + support_factor),
+            triangle_tree: Bvh::build(&centroids(&model.rest_positions, &triangles)),
+            edge_tree: Bvh::build(&centroids(&model.rest_positions, &edges)),
+            triangles,
+            edges,
         }
     }
 
@@ -202,7 +214,19 @@ impl ContactTopology {
     /// Two primitives of one membrane closer at rest than twice their reach would feel the
     /// barrier in the rest state (a fine mesh with a large d̂); their thickness and support
     /// are scaled down so that the reach is half the rest distance.
-    pub fn candidates(&self, boxes: &[Aabb], rest: &[Vec3]) -> Vec<ContactPair> {
+    pub fn candidates(&mut self, boxes: &[Aabb], rest: &[Vec3]) -> Vec<ContactPair> {
+        self.candidates_where(boxes, rest, |_| true)
+    }
+
+    /// [`ContactTopology::candidates`], keeping only the pairs for which `keep` (called with
+    /// the unscaled barrier, whose reach is the larger) says yes — a cheaper place to prune
+    /// than after the rest-distance scaling, which costs a distance per pair.
+    pub fn candidates_where(
+        &mut self,
+        boxes: &[Aabb],
+        rest: &[Vec3],
+        keep: impl Fn(&ContactPair) -> bool + Sync,
+    ) -> Vec<ContactPair> {
         let r = self.max_reach;
         let union = |vs: &[u32]| {
             vs.iter().fold(boxes[vs[0] as usize], |b, &v| {
@@ -214,21 +238,41 @@ impl ContactTopology {
             })
         };
         let tri_boxes: Vec<Aabb> = self.triangles.par_iter().map(|t| union(t)).collect();
-        let vertex_boxes: Vec<Aabb> = self
-            .vertices
-            .par_iter()
-            .map(|&v| boxes[v as usize].inflated(r))
-            .collect();
         let edge_boxes: Vec<Aabb> = self
             .edges
             .par_iter()
             .map(|e| union(e).inflated(0.5 * r))
             .collect();
-        let cell = default_cell_size(&tri_boxes).max(r);
-        let vt = overlapping_pairs_between(&vertex_boxes, &tri_boxes, cell);
-        let ee = overlapping_pairs(&edge_boxes, cell);
+        self.triangle_tree.refit(&tri_boxes);
+        self.edge_tree.refit(&edge_boxes);
+        let (triangle_tree, edge_tree) = (&self.triangle_tree, &self.edge_tree);
+        // vertex–triangle: each vertex's box grown by the reach against the triangle tree
+        let vt: Vec<(u32, u32)> = self
+            .vertices
+            .par_iter()
+            .enumerate()
+            .flat_map_iter(|(k, &v)| {
+                let query = boxes[v as usize].inflated(r);
+                let mut found = Vec::new();
+                triangle_tree.query(&query, &tri_boxes, |t| found.push((k as u32, t)));
+                found
+            })
+            .collect();
+        // edge–edge: each edge against the edge tree, each pair once (i < j)
+        let ee: Vec<(u32, u32)> = (0..self.edges.len() as u32)
+            .into_par_iter()
+            .flat_map_iter(|i| {
+                let mut found = Vec::new();
+                edge_tree.query(&edge_boxes[i as usize], &edge_boxes, |j| {
+                    if j > i {
+                        found.push((i, j));
+                    }
+                });
+                found
+            })
+            .collect();
         let membrane = |v: u32| self.membrane_of[v as usize];
-        let make = |kind: PairKind, vertices: [u32; 4]| -> ContactPair {
+        let make = |kind: PairKind, vertices: [u32; 4]| -> Option<ContactPair> {
             let (ma, mb) = (membrane(vertices[0]), membrane(vertices[3]));
             let mut barrier = self.barrier(ma, mb);
             let friction =
@@ -240,6 +284,9 @@ impl ContactTopology {
                 friction,
                 weight: 1.0,
             };
+            if !keep(&pair) {
+                return None;
+            }
             if ma == mb {
                 let rest_distance = pair.distance(rest);
                 let limit = 0.5 * rest_distance;
@@ -250,13 +297,16 @@ impl ContactTopology {
                     pair.barrier = barrier;
                 }
             }
-            pair
+            Some(pair)
         };
         let mut pairs: Vec<ContactPair> = vt
             .into_par_iter()
             .filter_map(|(v, t)| {
                 let (v, t) = (self.vertices[v as usize], self.triangles[t as usize]);
-                (!t.contains(&v)).then(|| make(PairKind::VertexTriangle, [v, t[0], t[1], t[2]]))
+                if t.contains(&v) {
+                    return None;
+                }
+                make(PairKind::VertexTriangle, [v, t[0], t[1], t[2]])
             })
             .collect();
         pairs.extend(
@@ -264,7 +314,10 @@ impl ContactTopology {
                 .filter_map(|(i, j)| {
                     let (a, b) = (self.edges[i as usize], self.edges[j as usize]);
                     let shared = a.iter().any(|v| b.contains(v));
-                    (!shared).then(|| make(PairKind::EdgeEdge, [a[0], a[1], b[0], b[1]]))
+                    if shared {
+                        return None;
+                    }
+                    make(PairKind::EdgeEdge, [a[0], a[1], b[0], b[1]])
                 })
                 .collect::<Vec<_>>(),
         );
@@ -324,7 +377,7 @@ mod tests {
     #[test]
     fn candidates_are_unique_non_adjacent_and_match_brute_force() {
         let model = two_sheets(0.004);
-        let topo = ContactTopology::new(&model, 4.0, 0.1);
+        let mut topo = ContactTopology::new(&model, 4.0, 0.1);
         let boxes: Vec<Aabb> = model
             .rest_positions
             .iter()

@@ -65,6 +65,9 @@ pub struct SelfContact {
 /// The acceleration of [`ContactParams::stiffness`]'s unit [m/s²].
 const STANDARD_GRAVITY: Real = 9.81;
 
+/// How many steps of predicted motion the query boxes cover.
+const LOOK_AHEAD_STEPS: Real = 3.0;
+
 /// Vertices per parallel work item of the per-vertex passes.
 const CHUNK: usize = 1024;
 
@@ -137,7 +140,14 @@ impl SelfContact {
             && self.topology.boxes_hold(&self.boxes, predicted);
         self.timings.broad_phase += clock.elapsed().as_secs_f64();
         if !hold {
-            self.query(model, &[start, predicted]);
+            // boxes reaching a few steps ahead along the predicted motion, so that a moving
+            // cloth is not re-queried every step
+            let ahead: Vec<Vec3> = start
+                .par_iter()
+                .zip(predicted)
+                .map(|(&x, &p)| x + (p - x) * LOOK_AHEAD_STEPS)
+                .collect();
+            self.query(model, &[start, predicted, &ahead]);
         }
     }
 
@@ -165,20 +175,16 @@ impl SelfContact {
             }
             *b = Aabb { min, max }.inflated(margin);
         });
-        let mut pairs = self.topology.candidates(&self.boxes, &model.rest_positions);
         // prune pairs that cannot come within reach while their vertices stay in their boxes:
         // the distance changes by at most the largest move inside a box of either primitive
-        let (safe, boxes) = (&self.safe, &self.boxes);
+        let (safe, boxes, slack) = (&self.safe, &self.boxes, self.slack);
         let largest_move = |v: u32| {
             let (p, b) = (safe[v as usize], &boxes[v as usize]);
             (p - b.min).max(b.max - p).length()
         };
-        let slack = self.slack;
-        let distances: Vec<Real> = pairs.par_iter().map(|p| p.distance(safe)).collect();
-        let keep: Vec<bool> = pairs
-            .par_iter()
-            .zip(&distances)
-            .map(|(p, &d)| {
+        let mut pairs = self
+            .topology
+            .candidates_where(boxes, &model.rest_positions, |p| {
                 let split = if p.kind == PairKind::VertexTriangle {
                     1
                 } else {
@@ -187,14 +193,8 @@ impl SelfContact {
                 let (a, b) = p.vertices.split_at(split);
                 let reach_a = a.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
                 let reach_b = b.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
-                d - reach_a - reach_b <= p.barrier.reach() + slack
-            })
-            .collect();
-        let mut k = 0;
-        pairs.retain(|_| {
-            k += 1;
-            keep[k - 1]
-        });
+                p.distance(safe) - reach_a - reach_b <= p.barrier.reach() + slack
+            });
         // Eq. 47's weight per pair (ContactParams::stiffness)
         let scale = self.params.stiffness * self.time_step.powi(2) * STANDARD_GRAVITY;
         for p in &mut pairs {
@@ -202,13 +202,8 @@ impl SelfContact {
             p.weight = scale / -log_barrier_derivative(b.thickness, b.support);
         }
         self.pairs = pairs;
-        let drift = &self.drift;
-        self.clearance = distances
-            .iter()
-            .zip(&keep)
-            .filter(|(_, &k)| k)
-            .map(|(&d, _)| d)
-            .collect();
+        let (safe, drift) = (&self.safe, &self.drift);
+        self.clearance = self.pairs.par_iter().map(|p| p.distance(safe)).collect();
         self.drift_at_clearance = self.pairs.par_iter().map(|p| drift_of(p, drift)).collect();
         self.global_slack = Real::NEG_INFINITY;
         self.queries += 1;

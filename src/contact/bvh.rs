@@ -1,0 +1,178 @@
+//! A bounding volume hierarchy over a fixed set of primitives, built once and refitted.
+//!
+//! The tree's structure comes from the primitives' positions at build time (median splits
+//! along the longest axis of the centroids); afterwards only the boxes change: [`Bvh::refit`]
+//! recomputes every node's box bottom-up from new primitive boxes in O(n). For a membrane
+//! whose topology never changes this keeps the tree spatially coherent (it follows the
+//! material), so the solver never rebuilds it. Nodes are stored parents before children, so a
+//! reverse sweep is a valid bottom-up order; queries walk the tree with a small stack and
+//! report primitives in a fixed order (deterministic whatever the thread count).
+
+use crate::contact::grid::Aabb;
+use crate::math::{Real, Vec3};
+
+/// Primitives per leaf.
+const LEAF_SIZE: usize = 4;
+
+#[derive(Clone, Copy, Debug)]
+struct Node {
+    bounds: Aabb,
+    /// Leaf: first index into `order`; inner: index of the left child (right = `child + 1`
+    /// is not guaranteed, see `right`).
+    first: u32,
+    /// Leaf: primitive count; inner: 0.
+    count: u32,
+    /// Inner: index of the right child.
+    right: u32,
+}
+
+/// The hierarchy (module docs).
+#[derive(Clone, Debug, Default)]
+pub struct Bvh {
+    nodes: Vec<Node>,
+    /// Primitive ids in leaf order.
+    order: Vec<u32>,
+}
+
+const EMPTY: Aabb = Aabb {
+    min: Vec3::splat(Real::INFINITY),
+    max: Vec3::splat(Real::NEG_INFINITY),
+};
+
+impl Bvh {
+    /// A tree over primitives whose representative points are `centroids` (boxes are set by
+    /// the first [`Bvh::refit`]).
+    pub fn build(centroids: &[Vec3]) -> Self {
+        let mut bvh = Bvh {
+            nodes: Vec::with_capacity(2 * centroids.len() / LEAF_SIZE + 1),
+            order: (0..centroids.len() as u32).collect(),
+        };
+        if !centroids.is_empty() {
+            bvh.split(centroids, 0, centroids.len());
+        }
+        bvh
+    }
+
+    /// Appends the node for `order[start..end]` and its subtree; returns its index.
+    fn split(&mut self, centroids: &[Vec3], start: usize, end: usize) -> u32 {
+        let index = self.nodes.len() as u32;
+        self.nodes.push(Node {
+            bounds: EMPTY,
+            first: start as u32,
+            count: (end - start) as u32,
+            right: 0,
+        });
+        if end - start <= LEAF_SIZE {
+            return index;
+        }
+        let range = &mut self.order[start..end];
+        let (lo, hi) = range.iter().fold(
+            (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
+            |(lo, hi), &p| (lo.min(centroids[p as usize]), hi.max(centroids[p as usize])),
+        );
+        let extent = hi - lo;
+        let axis = if extent.x >= extent.y && extent.x >= extent.z {
+            0
+        } else if extent.y >= extent.z {
+            1
+        } else {
+            2
+        };
+        let mid = (end - start) / 2;
+        range.select_nth_unstable_by(mid, |&a, &b| {
+            centroids[a as usize][axis]
+                .total_cmp(&centroids[b as usize][axis])
+                .then(a.cmp(&b))
+        });
+        let left = self.split(centroids, start, start + mid);
+        let right = self.split(centroids, start + mid, end);
+        let node = &mut self.nodes[index as usize];
+        node.first = left;
+        node.count = 0;
+        node.right = right;
+        index
+    }
+
+    /// Recomputes every node's box from the primitives' boxes `boxes` (indexed by primitive).
+    pub fn refit(&mut self, boxes: &[Aabb]) {
+        for k in (0..self.nodes.len()).rev() {
+            let node = self.nodes[k];
+            let bounds = if node.count > 0 {
+                let leaf = &self.order[node.first as usize..(node.first + node.count) as usize];
+                leaf.iter().fold(EMPTY, |b, &p| union(b, boxes[p as usize]))
+            } else {
+                union(
+                    self.nodes[node.first as usize].bounds,
+                    self.nodes[node.right as usize].bounds,
+                )
+            };
+            self.nodes[k].bounds = bounds;
+        }
+    }
+
+    /// Calls `visit(p)` for every primitive whose (refitted) box overlaps `query`.
+    pub fn query(&self, query: &Aabb, boxes: &[Aabb], mut visit: impl FnMut(u32)) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let mut stack: Vec<u32> = Vec::with_capacity(64);
+        stack.push(0);
+        while let Some(k) = stack.pop() {
+            let node = &self.nodes[k as usize];
+            if !node.bounds.overlaps(query) {
+                continue;
+            }
+            if node.count > 0 {
+                for &p in &self.order[node.first as usize..(node.first + node.count) as usize] {
+                    if boxes[p as usize].overlaps(query) {
+                        visit(p);
+                    }
+                }
+            } else {
+                stack.push(node.right);
+                stack.push(node.first);
+            }
+        }
+    }
+}
+
+#[inline]
+fn union(a: Aabb, b: Aabb) -> Aabb {
+    Aabb {
+        min: a.min.min(b.min),
+        max: a.max.max(b.max),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::contact::distance::test_support::Rng;
+
+    #[test]
+    fn queries_after_refit_match_brute_force() {
+        let mut rng = Rng(3);
+        let centroids: Vec<Vec3> = (0..500).map(|_| 3.0 * rng.vec()).collect();
+        let mut bvh = Bvh::build(&centroids);
+        // move everything (the tree keeps its structure) and refit
+        let boxes: Vec<Aabb> = centroids
+            .iter()
+            .map(|&c| {
+                let c = Vec3::new(c.z, -c.x, 0.5 * c.y) + 0.3 * rng.vec();
+                Aabb::of_points(&[c, c + 0.2 * rng.vec()])
+            })
+            .collect();
+        bvh.refit(&boxes);
+        for _ in 0..100 {
+            let c = 3.0 * rng.vec();
+            let q = Aabb::of_points(&[c, c + 0.5 * rng.vec()]);
+            let mut found = Vec::new();
+            bvh.query(&q, &boxes, |p| found.push(p));
+            found.sort_unstable();
+            let expected: Vec<u32> = (0..boxes.len() as u32)
+                .filter(|&p| boxes[p as usize].overlaps(&q))
+                .collect();
+            assert_eq!(found, expected);
+        }
+    }
+}
