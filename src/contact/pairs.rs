@@ -201,9 +201,12 @@ impl ContactTopology {
     }
 
     /// Whether every vertex position of `x` lies in its query box.
-    pub fn boxes_hold(&self, boxes: &[Aabb], x: &[Vec3]) -> bool {
+    ///
+    /// `shift` is subtracted from every position first (the boxes may follow a common
+    /// translation: it changes no distance).
+    pub fn boxes_hold(&self, boxes: &[Aabb], x: &[Vec3], shift: Vec3) -> bool {
         self.vertices.par_iter().all(|&v| {
-            let (b, p) = (&boxes[v as usize], x[v as usize]);
+            let (b, p) = (&boxes[v as usize], x[v as usize] - shift);
             b.min.cmple(p).all() && p.cmple(b.max).all()
         })
     }
@@ -417,10 +420,10 @@ mod tests {
             .map(|&p| Aabb::of_points(&[p]).inflated(1e-3))
             .collect();
         let mut x = model.rest_positions.clone();
-        assert!(topo.boxes_hold(&boxes, &x));
+        assert!(topo.boxes_hold(&boxes, &x, Vec3::ZERO));
         x[7].y += 0.9e-3;
-        assert!(topo.boxes_hold(&boxes, &x));
+        assert!(topo.boxes_hold(&boxes, &x, Vec3::ZERO));
         x[7].y += 0.2e-3;
-        assert!(!topo.boxes_hold(&boxes, &x));
+        assert!(!topo.boxes_hold(&boxes, &x, Vec3::ZERO));
     }
 }

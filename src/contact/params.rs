@@ -31,9 +31,9 @@ pub struct ContactParams {
     /// step. Eq. 47's weight of the pair is then `μ = stiffness · h² · 9.81 / |B′(ξ)|`: it scales
     /// with h² and the thickness, not with the mesh (the objective is per vertex, mass-free).
     pub stiffness: Real,
-    /// Run the barrier descent after every `frequency`-th global iteration and always after the
-    /// last one; 0: only after the last (the default). The time-of-impact clamp runs after
-    /// every iteration regardless. Why not every iteration as in Algorithm 1: the Jacobi global
+    /// Run the local step (clamp, barrier descent, clamp) after every `frequency`-th global
+    /// iteration, clamping after the others, and always after the last one; 0 (the default):
+    /// only once, after the last iteration (the final CCD pass still covers the whole step). Why not every iteration as in Algorithm 1: the Jacobi global
     /// step restores a uniformly displaced sheet only by `m / D` of the displacement per
     /// iteration, so pushes applied every iteration add up over the iterations (a cloth
     /// resting on another was launched at 1.4 m/s in its first step with 40 iterations).

@@ -222,7 +222,8 @@ impl Solver {
                     if frequency > 0 && (k + 1) % frequency == 0 {
                         contact.local_step(model, &mut self.iterate);
                         last_local_step = k + 1;
-                    } else {
+                    } else if frequency > 0 {
+                        // between descents keep the iterate on the safe side
                         contact.clamp_iterate(model, &mut self.iterate);
                     }
                 }

@@ -10,6 +10,18 @@
 //!
 //! The final pass clamps the step's result from the last `safe` configuration with no threshold,
 //! so every frame is intersection-free whatever the iteration count, frequency or threshold.
+//!
+//! **Distance bounds.** Sweeping every candidate pair after every iteration would cost more
+//! than the global step. Each pair keeps its distance measured at some earlier `safe`
+//! configuration; each vertex keeps its `drift`, the path length `safe` has travelled, net of
+//! each move's mean translation (distances do not change under a common translation). A
+//! pair's distance anywhere on the segments from `safe` to a proposal `y` is then at least
+//! `measured − (Σ drift now − Σ drift then) − Σ_k |y_k − safe_k − shift|` over its four
+//! vertices; only pairs whose bound falls below the distance that matters (ξ/2 for the clamp,
+//! the barrier's reach for the descent) are measured again, and only those are swept. A single
+//! number `G` (the smallest margin over all pairs at the last full pass) skips even that pass
+//! while no vertex has moved enough to use it up. All of it is conservative: a pair is never
+//! skipped unless it provably cannot be within that distance.
 
 use crate::contact::barrier::log_barrier_derivative;
 use crate::contact::clamp::{clamp_to_time_of_impact, ClampOutcome};
@@ -28,8 +40,10 @@ use super::StepTimings;
 pub struct SelfContact {
     params: ContactParams,
     topology: ContactTopology,
-    /// Per-vertex query boxes of the current candidate list.
+    /// Per-vertex query boxes of the current candidate list, and the mean position they are
+    /// relative to (see [`SelfContact::query`]).
     boxes: Vec<Aabb>,
+    query_mean: Vec3,
     /// Candidate pairs (valid while every vertex stays in its box).
     pairs: Vec<ContactPair>,
     /// The last certified configuration.
@@ -80,6 +94,32 @@ fn max_thickness(model: &Model) -> Real {
         .fold(0.0, Real::max)
 }
 
+/// The mean of `b − a` over all vertices (summed per fixed chunk, then in chunk order: the
+/// same bits on any thread count).
+fn mean_displacement(a: &[Vec3], b: &[Vec3]) -> Vec3 {
+    if a.is_empty() {
+        return Vec3::ZERO;
+    }
+    let partial: Vec<Vec3> = a
+        .par_chunks(CHUNK)
+        .zip(b.par_chunks(CHUNK))
+        .map(|(a, b)| a.iter().zip(b).map(|(p, q)| *q - *p).sum::<Vec3>())
+        .collect();
+    partial.iter().copied().sum::<Vec3>() / a.len() as Real
+}
+
+/// The mean of `x` (chunked like [`mean_displacement`]: thread-count independent).
+fn mean_position(x: &[Vec3]) -> Vec3 {
+    if x.is_empty() {
+        return Vec3::ZERO;
+    }
+    let partial: Vec<Vec3> = x
+        .par_chunks(CHUNK)
+        .map(|c| c.iter().copied().sum())
+        .collect();
+    partial.iter().copied().sum::<Vec3>() / x.len() as Real
+}
+
 /// `Σ_k values[v_k]` over the pair's four vertices.
 #[inline]
 fn drift_of(p: &ContactPair, values: &[Real]) -> Real {
@@ -103,6 +143,7 @@ impl SelfContact {
                 };
                 n
             ],
+            query_mean: Vec3::ZERO,
             pairs: Vec::new(),
             safe: vec![Vec3::ZERO; n],
             clearance: Vec::new(),
@@ -135,9 +176,7 @@ impl SelfContact {
         self.queries = 0;
         self.certify(start);
         let clock = Instant::now();
-        let hold = !self.pairs.is_empty()
-            && self.topology.boxes_hold(&self.boxes, start)
-            && self.topology.boxes_hold(&self.boxes, predicted);
+        let hold = !self.pairs.is_empty() && self.boxes_hold(start) && self.boxes_hold(predicted);
         self.timings.broad_phase += clock.elapsed().as_secs_f64();
         if !hold {
             // boxes reaching a few steps ahead along the predicted motion, so that a moving
@@ -154,7 +193,7 @@ impl SelfContact {
     /// Re-queries the candidates if a position of `x` (or of `safe`) left its box.
     fn ensure_boxes(&mut self, model: &Model, x: &[Vec3]) {
         let clock = Instant::now();
-        let hold = self.topology.boxes_hold(&self.boxes, x);
+        let hold = self.boxes_hold(x);
         self.timings.broad_phase += clock.elapsed().as_secs_f64();
         if !hold {
             let safe = self.safe.clone(); // rare: only when a vertex left its box
@@ -162,16 +201,29 @@ impl SelfContact {
         }
     }
 
-    /// New boxes around `sets` grown by the margin, and their candidate pairs.
+    /// Whether `x`, less its mean translation since the query, lies in the boxes.
+    fn boxes_hold(&self, x: &[Vec3]) -> bool {
+        let shift = mean_position(x) - self.query_mean;
+        self.topology.boxes_hold(&self.boxes, x, shift)
+    }
+
+    /// New boxes around `sets` grown by the margin, and their candidate pairs. The boxes live
+    /// in the frame of `sets[0]` (= `safe`): every other set is moved by the difference of the
+    /// means first, so a common translation (a falling cloth) never leaves them.
     fn query(&mut self, model: &Model, sets: &[&[Vec3]]) {
         let clock = Instant::now();
         let margin = self.params.margin * self.topology.max_reach;
+        self.query_mean = mean_position(sets[0]);
+        let shifts: Vec<Vec3> = sets
+            .iter()
+            .map(|s| mean_position(s) - self.query_mean)
+            .collect();
         self.boxes.par_iter_mut().enumerate().for_each(|(v, b)| {
             let mut min = sets[0][v];
             let mut max = min;
-            for s in &sets[1..] {
-                min = min.min(s[v]);
-                max = max.max(s[v]);
+            for (s, shift) in sets[1..].iter().zip(&shifts[1..]) {
+                min = min.min(s[v] - *shift);
+                max = max.max(s[v] - *shift);
             }
             *b = Aabb { min, max }.inflated(margin);
         });
@@ -220,6 +272,9 @@ impl SelfContact {
         distance: impl Fn(&ContactPair) -> Real + Sync,
     ) -> Vec<u32> {
         let (safe, drift) = (&self.safe, &self.drift);
+        // distances do not change under a common translation: bound the motion relative to
+        // the mean displacement (a falling cloth keeps its bounds)
+        let shift = mean_displacement(safe, y);
         let max_motion = self
             .reach_bound
             .par_chunks_mut(CHUNK)
@@ -228,7 +283,7 @@ impl SelfContact {
                 let mut largest: Real = 0.0;
                 for (k, r) in out.iter_mut().enumerate() {
                     let v = c * CHUNK + k;
-                    let motion = (y[v] - safe[v]).length();
+                    let motion = (y[v] - safe[v] - shift).length();
                     *r = drift[v] + motion;
                     largest = largest.max(motion);
                 }
@@ -280,6 +335,7 @@ impl SelfContact {
     /// Records `y` as the new certified configuration.
     fn certify(&mut self, y: &[Vec3]) {
         let safe = &self.safe;
+        let shift = mean_displacement(safe, y);
         let largest = self
             .drift
             .par_chunks_mut(CHUNK)
@@ -288,7 +344,7 @@ impl SelfContact {
                 let mut largest: Real = 0.0;
                 for (k, d) in ds.iter_mut().enumerate() {
                     let v = c * CHUNK + k;
-                    let motion = (y[v] - safe[v]).length();
+                    let motion = (y[v] - safe[v] - shift).length();
                     *d += motion;
                     largest = largest.max(motion);
                 }
