@@ -214,3 +214,43 @@ fn cloth_on_an_inclined_cloth_sticks_below_the_friction_angle_and_slides_above()
     assert!(stuck.abs() < 0.005, "tan θ < μ: moved {stuck} m");
     assert!(sliding > 0.05, "tan θ > μ: moved only {sliding} m");
 }
+
+#[test]
+fn stacked_layers_in_contact_are_bit_identical_on_1_and_2_threads() {
+    let model = stacked_sheets_pinned(3, 0.3, 8, 0.01, 0.3, &[0, 7, 56, 63]);
+    let params = SolverParams {
+        time_step: 2e-3,
+        max_iterations: 20,
+        ..Default::default()
+    };
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let mut state = State::at_rest(&model);
+            let mut solver = Solver::new(&model, params, &state);
+            let mut pairs = 0;
+            for _ in 0..80 {
+                pairs += solver.step(&model, &mut state).unwrap().contact_pairs;
+            }
+            (state, pairs)
+        })
+    };
+    let (one, pairs) = run(1);
+    let (two, pairs_two) = run(2);
+    assert!(pairs > 0, "the layers never touched");
+    assert_eq!(pairs, pairs_two);
+    let bits = |s: &State| -> Vec<u64> {
+        s.positions
+            .iter()
+            .chain(&s.velocities)
+            .flat_map(|v| [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()])
+            .collect()
+    };
+    assert!(
+        bits(&one) == bits(&two),
+        "positions differ between 1 and 2 threads"
+    );
+}
