@@ -218,18 +218,22 @@ impl ContactTopology {
     /// barrier in the rest state (a fine mesh with a large d̂); their thickness and support
     /// are scaled down so that the reach is half the rest distance.
     pub fn candidates(&mut self, boxes: &[Aabb], rest: &[Vec3]) -> Vec<ContactPair> {
-        self.candidates_where(boxes, rest, |_| true)
+        self.candidates_where(boxes, rest, |_| Some(0.0))
+            .into_iter()
+            .map(|(p, _)| p)
+            .collect()
     }
 
     /// [`ContactTopology::candidates`], keeping only the pairs for which `keep` (called with
-    /// the unscaled barrier, whose reach is the larger) says yes — a cheaper place to prune
-    /// than after the rest-distance scaling, which costs a distance per pair.
+    /// the unscaled barrier, whose reach is the larger) returns a value, with that value — a
+    /// cheaper place to prune than after the rest-distance scaling, which costs a distance per
+    /// pair.
     pub fn candidates_where(
         &mut self,
         boxes: &[Aabb],
         rest: &[Vec3],
-        keep: impl Fn(&ContactPair) -> bool + Sync,
-    ) -> Vec<ContactPair> {
+        keep: impl Fn(&ContactPair) -> Option<Real> + Sync,
+    ) -> Vec<(ContactPair, Real)> {
         let r = self.max_reach;
         let union = |vs: &[u32]| {
             vs.iter().fold(boxes[vs[0] as usize], |b, &v| {
@@ -275,7 +279,7 @@ impl ContactTopology {
             })
             .collect();
         let membrane = |v: u32| self.membrane_of[v as usize];
-        let make = |kind: PairKind, vertices: [u32; 4]| -> Option<ContactPair> {
+        let make = |kind: PairKind, vertices: [u32; 4]| -> Option<(ContactPair, Real)> {
             let (ma, mb) = (membrane(vertices[0]), membrane(vertices[3]));
             let mut barrier = self.barrier(ma, mb);
             let friction =
@@ -287,9 +291,7 @@ impl ContactTopology {
                 friction,
                 weight: 1.0,
             };
-            if !keep(&pair) {
-                return None;
-            }
+            let value = keep(&pair)?;
             if ma == mb {
                 let rest_distance = pair.distance(rest);
                 let limit = 0.5 * rest_distance;
@@ -300,9 +302,9 @@ impl ContactTopology {
                     pair.barrier = barrier;
                 }
             }
-            Some(pair)
+            Some((pair, value))
         };
-        let mut pairs: Vec<ContactPair> = vt
+        let mut pairs: Vec<(ContactPair, Real)> = vt
             .into_par_iter()
             .filter_map(|(v, t)| {
                 let (v, t) = (self.vertices[v as usize], self.triangles[t as usize]);
@@ -325,7 +327,7 @@ impl ContactTopology {
                 .collect::<Vec<_>>(),
         );
         // a primitive pair that is degenerate at rest (zero rest distance) gets no barrier
-        pairs.retain(|p| p.barrier.thickness > 0.0);
+        pairs.retain(|(p, _)| p.barrier.thickness > 0.0);
         pairs
     }
 }

@@ -208,14 +208,7 @@ impl Solver {
                 self.previous.copy_from_slice(&self.iterate);
             }
             let mut moved = self.global_iteration(model);
-            local::project_obstacles_swept(
-                model,
-                &state.positions,
-                &mut self.iterate,
-                &mut self.contacts,
-                state.time,
-                t1,
-            );
+            self.project_obstacles(model, state, t1);
             timings.global += clock.elapsed().as_secs_f64();
             if let Some(contact) = self.self_contact.as_mut() {
                 if moved.is_finite() {
@@ -282,6 +275,15 @@ impl Solver {
         let t1 = state.time + self.params.time_step;
         self.predict(model, state, t1);
         self.iterate.copy_from_slice(&self.predicted);
+        self.project_obstacles(model, state, t1);
+        if let Some(contact) = self.self_contact.as_mut() {
+            contact.begin_step(model, &state.positions, &self.predicted);
+        }
+        self.trace_potential(model);
+    }
+
+    /// Swept obstacle projection of the iterate over the step from `state` to `t1`.
+    fn project_obstacles(&mut self, model: &Model, state: &State, t1: Real) {
         local::project_obstacles_swept(
             model,
             &state.positions,
@@ -290,10 +292,6 @@ impl Solver {
             state.time,
             t1,
         );
-        if let Some(contact) = self.self_contact.as_mut() {
-            contact.begin_step(model, &state.positions, &self.predicted);
-        }
-        self.trace_potential(model);
     }
 
     /// The self-contact state (None when disabled).

@@ -94,6 +94,31 @@ fn max_thickness(model: &Model) -> Real {
         .fold(0.0, Real::max)
 }
 
+/// For every vertex v, `update(v, slot_v, |b_v − a_v − shift|)`, in parallel chunks; returns
+/// the largest of those motions.
+fn apply_motion(
+    slots: &mut [Real],
+    a: &[Vec3],
+    b: &[Vec3],
+    shift: Vec3,
+    update: impl Fn(usize, &mut Real, Real) + Sync,
+) -> Real {
+    slots
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .map(|(c, out)| {
+            let mut largest: Real = 0.0;
+            for (k, slot) in out.iter_mut().enumerate() {
+                let v = c * CHUNK + k;
+                let motion = (b[v] - a[v] - shift).length();
+                update(v, slot, motion);
+                largest = largest.max(motion);
+            }
+            largest
+        })
+        .reduce(|| 0.0, Real::max)
+}
+
 /// The mean of `b − a` over all vertices (summed per fixed chunk, then in chunk order: the
 /// same bits on any thread count).
 fn mean_displacement(a: &[Vec3], b: &[Vec3]) -> Vec3 {
@@ -245,17 +270,17 @@ impl SelfContact {
                 let (a, b) = p.vertices.split_at(split);
                 let reach_a = a.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
                 let reach_b = b.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
-                p.distance(safe) - reach_a - reach_b <= p.barrier.reach() + slack
+                let d = p.distance(safe);
+                (d - reach_a - reach_b <= p.barrier.reach() + slack).then_some(d)
             });
         // Eq. 47's weight per pair (ContactParams::stiffness)
         let scale = self.params.stiffness * self.time_step.powi(2) * STANDARD_GRAVITY;
-        for p in &mut pairs {
+        for (p, _) in &mut pairs {
             let b = p.barrier;
             p.weight = scale / -log_barrier_derivative(b.thickness, b.support);
         }
-        self.pairs = pairs;
-        let (safe, drift) = (&self.safe, &self.drift);
-        self.clearance = self.pairs.par_iter().map(|p| p.distance(safe)).collect();
+        (self.pairs, self.clearance) = pairs.into_iter().unzip();
+        let drift = &self.drift;
         self.drift_at_clearance = self.pairs.par_iter().map(|p| drift_of(p, drift)).collect();
         self.global_slack = Real::NEG_INFINITY;
         self.queries += 1;
@@ -275,21 +300,9 @@ impl SelfContact {
         // distances do not change under a common translation: bound the motion relative to
         // the mean displacement (a falling cloth keeps its bounds)
         let shift = mean_displacement(safe, y);
-        let max_motion = self
-            .reach_bound
-            .par_chunks_mut(CHUNK)
-            .enumerate()
-            .map(|(c, out)| {
-                let mut largest: Real = 0.0;
-                for (k, r) in out.iter_mut().enumerate() {
-                    let v = c * CHUNK + k;
-                    let motion = (y[v] - safe[v] - shift).length();
-                    *r = drift[v] + motion;
-                    largest = largest.max(motion);
-                }
-                largest
-            })
-            .reduce(|| 0.0, Real::max);
+        let max_motion = apply_motion(&mut self.reach_bound, safe, y, shift, |v, r, motion| {
+            *r = drift[v] + motion;
+        });
         if self.global_slack > 2.0 * (self.drift_since_slack + max_motion) {
             return Vec::new(); // nothing within reach anywhere (see `global_slack`)
         }
@@ -336,21 +349,7 @@ impl SelfContact {
     fn certify(&mut self, y: &[Vec3]) {
         let safe = &self.safe;
         let shift = mean_displacement(safe, y);
-        let largest = self
-            .drift
-            .par_chunks_mut(CHUNK)
-            .enumerate()
-            .map(|(c, ds)| {
-                let mut largest: Real = 0.0;
-                for (k, d) in ds.iter_mut().enumerate() {
-                    let v = c * CHUNK + k;
-                    let motion = (y[v] - safe[v] - shift).length();
-                    *d += motion;
-                    largest = largest.max(motion);
-                }
-                largest
-            })
-            .reduce(|| 0.0, Real::max);
+        let largest = apply_motion(&mut self.drift, safe, y, shift, |_, d, motion| *d += motion);
         self.drift_since_slack += largest;
         self.safe.copy_from_slice(y);
     }
