@@ -9,9 +9,11 @@
 //! configuration reached from `start` without any primitive pair coming closer than its
 //! separation — the guarantee does not depend on how many rounds ran.
 //!
-//! The separation asked of a pair is `min(ξ, d₀) / 2`, with `d₀` its distance at `start`:
-//! half the thickness normally, and still positive for a pair that the previous clamp left
-//! closer than ξ (so such pairs can move apart again instead of being stuck at t = 0).
+//! The separation asked of a pair ([`separation_for`]) is ξ/2 normally; a pair that earlier
+//! clamps left closer than ξ may approach to half its distance `d₀` at `start`, but not below
+//! ξ/20 (below that, by at most a tenth of `d₀`): always less than `d₀`, so such pairs can move
+//! apart again instead of being stuck at t = 0, and repeated clamps cannot squeeze a pair to
+//! nothing (halving at every clamp did: 1e-11 m in a six-layer pile).
 
 use crate::contact::ccd::AccdOptions;
 use crate::contact::pairs::ContactPair;
@@ -73,7 +75,7 @@ pub fn clamp_to_time_of_impact(
                 if d0 <= 0.0 {
                     return Some((i, Real::NAN));
                 }
-                let xi = 0.5 * p.barrier.thickness.min(d0);
+                let xi = separation_for(p.barrier.thickness, d0);
                 p.time_of_impact(start, end_ref, xi, &options)
                     .map(|t| (i, t))
             })
@@ -151,6 +153,12 @@ pub fn clamp_to_time_of_impact(
     outcome
 }
 
+/// The separation the clamp keeps for a pair of thickness `xi` at distance `d0` (module docs).
+#[inline]
+pub fn separation_for(xi: Real, d0: Real) -> Real {
+    (0.5 * xi).min((0.5 * d0).max((0.05 * xi).min(0.9 * d0)))
+}
+
 /// Every index of `pairs` (no filtering).
 pub fn all_pairs(pairs: &[ContactPair]) -> Vec<u32> {
     (0..pairs.len() as u32).collect()
@@ -174,6 +182,20 @@ mod tests {
             },
             friction: 0.0,
             weight: 1.0,
+        }
+    }
+
+    #[test]
+    fn the_separation_is_below_the_start_distance_and_has_a_floor() {
+        let xi = 1.0;
+        assert_eq!(separation_for(xi, 3.0), 0.5);
+        assert_eq!(separation_for(xi, 0.6), 0.3);
+        assert_eq!(separation_for(xi, 0.08), 0.05);
+        assert!((separation_for(xi, 0.01) - 0.009).abs() < 1e-15);
+        for k in 1..1000 {
+            let d0 = k as Real * 1e-3;
+            let s = separation_for(xi, d0);
+            assert!(s > 0.0 && s < d0, "{d0}: {s}");
         }
     }
 
