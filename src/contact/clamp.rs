@@ -11,9 +11,11 @@
 //!
 //! The separation asked of a pair ([`separation_for`]) is ξ/2 normally; a pair that earlier
 //! clamps left closer than ξ may approach to half its distance `d₀` at `start`, but not below
-//! ξ/20 (below that, by at most a tenth of `d₀`): always less than `d₀`, so such pairs can move
-//! apart again instead of being stuck at t = 0, and repeated clamps cannot squeeze a pair to
-//! nothing (halving at every clamp did: 1e-11 m in a six-layer pile).
+//! the floor ξ/20. A pair already below the floor (only input or the rest-scaled thickness of
+//! a crumpling membrane put it there) may move apart — its path may dip to `d₀/2` — but not
+//! end closer than `d₀`; otherwise its vertices stay at `start`. So repeated clamps cannot
+//! squeeze a pair to nothing (halving at every clamp did: 1e-11 m in a six-layer pile; a tenth
+//! per clamp below the floor still gave 6e-9 m).
 
 use crate::contact::ccd::AccdOptions;
 use crate::contact::pairs::ContactPair;
@@ -58,6 +60,10 @@ pub fn clamp_to_time_of_impact(
     threshold: Real,
 ) -> ClampOutcome {
     let options = AccdOptions::default();
+    let short_search = AccdOptions {
+        max_iterations: 1000,
+        ..options
+    };
     let mut outcome = ClampOutcome {
         certified: true,
         ..Default::default()
@@ -74,6 +80,15 @@ pub fn clamp_to_time_of_impact(
                 let d0 = p.distance(start);
                 if d0 <= 0.0 {
                     return Some((i, Real::NAN));
+                }
+                let floor = SEPARATION_FLOOR * p.barrier.thickness;
+                if d0 < floor {
+                    // below the floor a pair may move apart but not end closer (module docs)
+                    // (a short search: an unresolved one counts as a dip)
+                    let dips = p
+                        .time_of_impact(start, end_ref, 0.5 * d0, &short_search)
+                        .is_some();
+                    return (dips || p.distance(end_ref) < d0).then_some((i, 0.0));
                 }
                 let xi = separation_for(p.barrier.thickness, d0);
                 p.time_of_impact(start, end_ref, xi, &options)
@@ -153,10 +168,14 @@ pub fn clamp_to_time_of_impact(
     outcome
 }
 
-/// The separation the clamp keeps for a pair of thickness `xi` at distance `d0` (module docs).
+/// Below `SEPARATION_FLOOR × ξ` a pair may not end closer than it started.
+pub const SEPARATION_FLOOR: Real = 0.05;
+
+/// The separation the clamp keeps for a pair of thickness `xi` at distance `d0 ≥ ξ/20`
+/// (module docs): `min(ξ/2, max(d₀/2, ξ/20))`, never above `d₀`.
 #[inline]
 pub fn separation_for(xi: Real, d0: Real) -> Real {
-    (0.5 * xi).min((0.5 * d0).max((0.05 * xi).min(0.9 * d0)))
+    (0.5 * xi).min((0.5 * d0).max(SEPARATION_FLOOR * xi))
 }
 
 /// Every index of `pairs` (no filtering).
@@ -191,12 +210,46 @@ mod tests {
         assert_eq!(separation_for(xi, 3.0), 0.5);
         assert_eq!(separation_for(xi, 0.6), 0.3);
         assert_eq!(separation_for(xi, 0.08), 0.05);
-        assert!((separation_for(xi, 0.01) - 0.009).abs() < 1e-15);
-        for k in 1..1000 {
+        for k in 50..1000 {
             let d0 = k as Real * 1e-3;
             let s = separation_for(xi, d0);
-            assert!(s > 0.0 && s < d0, "{d0}: {s}");
+            assert!(s >= 0.05 && s <= d0, "{d0}: {s}");
         }
+    }
+
+    #[test]
+    fn below_the_floor_a_pair_may_separate_but_not_approach() {
+        // vertex 1e-4 above a triangle of thickness 0.01 (floor 5e-4)
+        let start = vec![
+            Vec3::new(0.2, 1e-4, 0.2),
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 1.0),
+        ];
+        let pairs = [pair(PairKind::VertexTriangle, [0, 1, 2, 3])];
+        let mut closer = start.clone();
+        closer[0].y = 0.5e-4;
+        clamp_to_time_of_impact(
+            &pairs,
+            all_pairs(&pairs),
+            &start,
+            &mut closer,
+            &[false; 4],
+            0.0,
+        );
+        assert_eq!(closer[0], start[0], "approached below the floor");
+        let mut apart = start.clone();
+        apart[0] += Vec3::new(0.01, 0.002, 0.0);
+        let wanted = apart.clone();
+        clamp_to_time_of_impact(
+            &pairs,
+            all_pairs(&pairs),
+            &start,
+            &mut apart,
+            &[false; 4],
+            0.0,
+        );
+        assert_eq!(apart, wanted, "a separating move was clamped");
     }
 
     #[test]
