@@ -1,4 +1,4 @@
-//! The time step of Algorithm 1 (without self-contact, which slots in as a further local step).
+//! The time step of Algorithm 1, with self-contact made safe ([`self_contact`]).
 //!
 //! ```text
 //! predict     ỹ = yⁿ + h vⁿ + h² (g + f_ext/m)                          (method notes §1)
@@ -6,9 +6,12 @@
 //!             pass B: r = m(ỹ − y) − h² ∂E/∂y, D = m + h² Σ A_ij, Δ = D⁻¹ r (Eq. 24–25, 43–44)
 //!             optionally more Jacobi sweeps Δ += D⁻¹(r − HΔ)
 //!             pass C: α_i = min(1, Δ_i·r_i / Δ_i·(HΔ)_i), y += α Δ       (Eq. 30–32, below)
-//!             local step: obstacles (and contact, issue #3)
-//!             stop when max_i |α_i Δ_i| < tolerance or after max_iterations
-//! finalise    friction, vⁿ⁺¹ = (yⁿ⁺¹ − yⁿ)/h
+//!             swept obstacle projection; self-contact local step every `frequency`-th
+//!             iteration (default: none inside the loop)
+//!             stop when the iterate moved less than tolerance, or after max_iterations
+//! finalise    self-contact local step (clamp, barrier descent Eq. 47–53, clamp), friction
+//!             (obstacles, membranes), final CCD pass from the last certified positions,
+//!             vⁿ⁺¹ = (yⁿ⁺¹ − yⁿ)/h
 //! ```
 //!
 //! **Step length (Eq. 30–32).** The local energy of vertex i is the norm of its residual in the
