@@ -99,12 +99,11 @@ impl Bvh {
             let node = self.nodes[k];
             let bounds = if node.count > 0 {
                 let leaf = &self.order[node.first as usize..(node.first + node.count) as usize];
-                leaf.iter().fold(EMPTY, |b, &p| union(b, boxes[p as usize]))
+                leaf.iter().fold(EMPTY, |b, &p| b.union(boxes[p as usize]))
             } else {
-                union(
-                    self.nodes[node.first as usize].bounds,
-                    self.nodes[node.right as usize].bounds,
-                )
+                self.nodes[node.first as usize]
+                    .bounds
+                    .union(self.nodes[node.right as usize].bounds)
             };
             self.nodes[k].bounds = bounds;
         }
@@ -133,14 +132,6 @@ impl Bvh {
                 stack.push(node.first);
             }
         }
-    }
-}
-
-#[inline]
-fn union(a: Aabb, b: Aabb) -> Aabb {
-    Aabb {
-        min: a.min.min(b.min),
-        max: a.max.max(b.max),
     }
 }
 

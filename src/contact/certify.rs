@@ -264,10 +264,7 @@ pub fn min_distance(positions: &[Vec3], triangles: &[[u32; 3]]) -> Real {
         .iter()
         .map(|&t| Aabb::of_points(&corners(positions, t)))
         .collect();
-    let world = boxes.iter().fold(boxes[0], |w, b| Aabb {
-        min: w.min.min(b.min),
-        max: w.max.max(b.max),
-    });
+    let world = boxes.iter().fold(boxes[0], |w, b| w.union(*b));
     let diagonal = (world.max - world.min).length();
     let mut cutoff = default_cell_size(&boxes);
     loop {

@@ -50,6 +50,15 @@ impl Aabb {
         self.min.cmple(other.max).all() && other.min.cmple(self.max).all()
     }
 
+    /// The smallest box holding both.
+    #[inline]
+    pub fn union(self, other: Self) -> Self {
+        Self {
+            min: self.min.min(other.min),
+            max: self.max.max(other.max),
+        }
+    }
+
     /// The largest side length.
     pub fn extent(&self) -> Real {
         (self.max - self.min).max_element()
@@ -100,10 +109,7 @@ fn pairs_where(
     if boxes.len() < 2 {
         return Vec::new();
     }
-    let world = boxes.iter().fold(boxes[0], |w, b| Aabb {
-        min: w.min.min(b.min),
-        max: w.max.max(b.max),
-    });
+    let world = boxes.iter().fold(boxes[0], |w, b| w.union(*b));
     let max_cells = (1u64 << AXIS_BITS) as Real - 2.0;
     let cell = if cell > 0.0 && cell.is_finite() {
         cell

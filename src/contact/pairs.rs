@@ -236,13 +236,8 @@ impl ContactTopology {
     ) -> Vec<(ContactPair, Real)> {
         let r = self.max_reach;
         let union = |vs: &[u32]| {
-            vs.iter().fold(boxes[vs[0] as usize], |b, &v| {
-                let o = boxes[v as usize];
-                Aabb {
-                    min: b.min.min(o.min),
-                    max: b.max.max(o.max),
-                }
-            })
+            vs.iter()
+                .fold(boxes[vs[0] as usize], |b, &v| b.union(boxes[v as usize]))
         };
         let tri_boxes: Vec<Aabb> = self.triangles.par_iter().map(|t| union(t)).collect();
         let edge_boxes: Vec<Aabb> = self

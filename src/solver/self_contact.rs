@@ -72,8 +72,6 @@ pub struct SelfContact {
     pub timings: StepTimings,
     /// Pairs within reach after the last local step.
     pub active_pairs: usize,
-    /// Candidate queries run in this step.
-    pub queries: usize,
 }
 
 /// The acceleration of [`ContactParams::stiffness`]'s unit [m/s²].
@@ -119,21 +117,8 @@ fn apply_motion(
         .reduce(|| 0.0, Real::max)
 }
 
-/// The mean of `b − a` over all vertices (summed per fixed chunk, then in chunk order: the
-/// same bits on any thread count).
-fn mean_displacement(a: &[Vec3], b: &[Vec3]) -> Vec3 {
-    if a.is_empty() {
-        return Vec3::ZERO;
-    }
-    let partial: Vec<Vec3> = a
-        .par_chunks(CHUNK)
-        .zip(b.par_chunks(CHUNK))
-        .map(|(a, b)| a.iter().zip(b).map(|(p, q)| *q - *p).sum::<Vec3>())
-        .collect();
-    partial.iter().copied().sum::<Vec3>() / a.len() as Real
-}
-
-/// The mean of `x` (chunked like [`mean_displacement`]: thread-count independent).
+/// The mean of `x`, summed per fixed chunk and then in chunk order (the same bits on any
+/// thread count).
 fn mean_position(x: &[Vec3]) -> Vec3 {
     if x.is_empty() {
         return Vec3::ZERO;
@@ -184,7 +169,6 @@ impl SelfContact {
             descent: DescentScratch::default(),
             timings: StepTimings::default(),
             active_pairs: 0,
-            queries: 0,
         })
     }
 
@@ -198,7 +182,6 @@ impl SelfContact {
     /// cover both).
     pub fn begin_step(&mut self, model: &Model, start: &[Vec3], predicted: &[Vec3]) {
         self.timings = StepTimings::default();
-        self.queries = 0;
         self.certify(start);
         let clock = Instant::now();
         let hold = !self.pairs.is_empty() && self.boxes_hold(start) && self.boxes_hold(predicted);
@@ -283,7 +266,6 @@ impl SelfContact {
         let drift = &self.drift;
         self.drift_at_clearance = self.pairs.par_iter().map(|p| drift_of(p, drift)).collect();
         self.global_slack = Real::NEG_INFINITY;
-        self.queries += 1;
         self.timings.broad_phase += clock.elapsed().as_secs_f64();
     }
 
@@ -299,7 +281,7 @@ impl SelfContact {
         let (safe, drift) = (&self.safe, &self.drift);
         // distances do not change under a common translation: bound the motion relative to
         // the mean displacement (a falling cloth keeps its bounds)
-        let shift = mean_displacement(safe, y);
+        let shift = mean_position(y) - mean_position(safe);
         let max_motion = apply_motion(&mut self.reach_bound, safe, y, shift, |v, r, motion| {
             *r = drift[v] + motion;
         });
@@ -348,7 +330,7 @@ impl SelfContact {
     /// Records `y` as the new certified configuration.
     fn certify(&mut self, y: &[Vec3]) {
         let safe = &self.safe;
-        let shift = mean_displacement(safe, y);
+        let shift = mean_position(y) - mean_position(safe);
         let largest = apply_motion(&mut self.drift, safe, y, shift, |_, d, motion| *d += motion);
         self.drift_since_slack += largest;
         self.safe.copy_from_slice(y);
