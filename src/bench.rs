@@ -241,6 +241,12 @@ pub struct SceneBench {
     pub contact_pairs_max: usize,
     /// Vertices clamped by the final CCD pass, summed over all steps.
     pub clamped_vertices: usize,
+    /// Fraction of steps whose iterations stopped at `max_iterations`.
+    pub steps_at_cap: Real,
+    /// The largest relative force residual of any step's result (`solver::residual`).
+    pub force_residual_max: Real,
+    /// Fraction of steps whose result is above `solver.force_tolerance`.
+    pub steps_unsolved: Real,
 }
 
 /// Runs the built scene `loaded` for `frames` output frames (no output written; the model is
@@ -262,6 +268,7 @@ pub fn bench_scene(
     let steps = frames.max(1) * scene.steps_per_frame();
     let mut timings = StepTimings::default();
     let (mut iterations, mut pairs_sum, mut pairs_max, mut clamped) = (0, 0, 0, 0);
+    let (mut at_cap, mut unsolved, mut worst) = (0usize, 0usize, 0.0 as Real);
     let started = Instant::now();
     for step in 0..steps {
         let report = solver.step(&model, &mut state).map_err(|e| {
@@ -272,6 +279,9 @@ pub fn bench_scene(
         pairs_sum += report.contact_pairs;
         pairs_max = pairs_max.max(report.contact_pairs);
         clamped += report.clamped_vertices;
+        at_cap += report.at_cap as usize;
+        unsolved += (report.force_residual > params.force_tolerance) as usize;
+        worst = worst.max(report.force_residual);
     }
     let wall = started.elapsed().as_secs_f64();
     let simulated = steps as Real * params.time_step;
@@ -299,6 +309,9 @@ pub fn bench_scene(
         contact_pairs_mean: pairs_sum as Real / steps as Real,
         contact_pairs_max: pairs_max,
         clamped_vertices: clamped,
+        steps_at_cap: at_cap as Real / steps as Real,
+        force_residual_max: worst,
+        steps_unsolved: unsolved as Real / steps as Real,
     })
 }
 

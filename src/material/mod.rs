@@ -77,6 +77,17 @@ impl Material {
         }
     }
 
+    /// Off-diagonal second derivatives `(∂²Ψ/∂λ₁∂λ₂, ∂²Ψ/∂λ₁∂λ₃, ∂²Ψ/∂λ₂∂λ₃)`; with
+    /// [`Material::principal_stiffness`] on the diagonal they make the principal Hessian that the
+    /// projected Newton method uses (`solver::hessian`).
+    pub fn principal_cross_stiffness(&self, s: Vec3) -> Vec3 {
+        match self {
+            Material::NeoHookean(m) => m.principal_cross_stiffness(s),
+            Material::Stretching(_) => Vec3::ZERO,
+            Material::Stvk(m) => m.principal_cross_stiffness(s),
+        }
+    }
+
     /// Principal stress `P̂ = ∂Ψ/∂λ`.
     pub fn principal_stress(&self, s: Vec3) -> Vec3 {
         self.split_stress(s).total()
@@ -234,6 +245,27 @@ pub(crate) mod tests {
                         (fd - k[a]).abs() < 1e-6 * (1.0 + fd.abs()),
                         "{m:?} at {s}: {} vs {fd}",
                         k[a]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn principal_cross_stiffness_is_stress_derivative() {
+        for m in all_materials() {
+            for s in stretch_samples() {
+                let k = m.principal_cross_stiffness(s);
+                for (slot, (a, b)) in [(0, 1), (0, 2), (1, 2)].into_iter().enumerate() {
+                    let h = 1e-6 * s[b];
+                    let (mut sp, mut sm) = (s, s);
+                    sp[b] += h;
+                    sm[b] -= h;
+                    let fd = (m.principal_stress(sp)[a] - m.principal_stress(sm)[a]) / (2.0 * h);
+                    assert!(
+                        (fd - k[slot]).abs() < 1e-6 * (1.0 + fd.abs()),
+                        "{m:?} at {s}: d2/d{a}d{b} {} vs {fd}",
+                        k[slot]
                     );
                 }
             }

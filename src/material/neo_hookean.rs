@@ -40,4 +40,11 @@ impl NeoHookean {
         let inv2 = (s * s).recip();
         Vec3::splat(2.0 * self.s0) + (2.0 * self.s0 + 2.0 * self.s1 * j * j) * inv2
     }
+
+    /// `∂²Ψ/∂λ_a∂λ_b = 2s₁ J (2J − 1)/(λ_a λ_b)` for `a ≠ b`, as (12, 13, 23).
+    pub fn principal_cross_stiffness(&self, s: Vec3) -> Vec3 {
+        let j = s.x * s.y * s.z;
+        let c = 2.0 * self.s1 * j * (2.0 * j - 1.0);
+        Vec3::new(c / (s.x * s.y), c / (s.x * s.z), c / (s.y * s.z))
+    }
 }

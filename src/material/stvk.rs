@@ -38,4 +38,9 @@ impl StVenantKirchhoff {
         let sq = s * s;
         self.s0 * (3.0 * sq - Vec3::ONE) + self.s1 * (Vec3::splat(tr_e) + sq)
     }
+
+    /// `∂²Ψ/∂λ_a∂λ_b = λ_L λ_a λ_b` for `a ≠ b`, as (12, 13, 23).
+    pub fn principal_cross_stiffness(&self, s: Vec3) -> Vec3 {
+        self.s1 * Vec3::new(s.x * s.y, s.x * s.z, s.y * s.z)
+    }
 }

@@ -55,6 +55,7 @@ fn label(m: SolverMethod) -> &'static str {
         SolverMethod::PpdAnderson => "ours + Anderson",
         SolverMethod::Descent => "Wang & Yang",
         SolverMethod::DescentChebyshev => "Wang & Yang + Chebyshev",
+        SolverMethod::NewtonPcg => "projected Newton",
         SolverMethod::Newton => "Newton (reference)",
     }
 }

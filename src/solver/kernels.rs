@@ -39,6 +39,7 @@
 use crate::material::Material;
 use crate::math::{outer, svd::svd3, Mat3, Real, Sym3, Vec3};
 use crate::model::{Model, NO_VERTEX};
+pub use super::hessian::VertexHessian;
 
 /// What the gather of a neighbour j reads of vertex i (per bond j → i it adds
 /// `E_i ξ_ji + C_i (y_j − y_i) + (y_k₊ − y_k₋) × ∂W_i/∂N_i` to `∂E/∂y_j`, module docs), plus
@@ -77,19 +78,38 @@ pub struct VertexTerms {
 
 /// Pass A: deformation gradient, SVD, stresses and bending terms of vertex `i` at positions `y`.
 pub fn vertex_terms(model: &Model, y: &[Vec3], i: usize) -> VertexTerms {
-    evaluate::<true>(model, y, i)
+    evaluate::<true, false>(model, y, i, &mut VertexHessian::default())
 }
 
 /// Pass A as the solver runs it: only what the gathers read (no energy).
 #[inline]
 pub fn gather_terms(model: &Model, y: &[Vec3], i: usize) -> (NeighborTerms, Sym3) {
-    let t = evaluate::<false>(model, y, i);
+    let t = evaluate::<false, false>(model, y, i, &mut VertexHessian::default());
     (t.neighbor, t.block)
 }
 
-/// The body of pass A; `ENERGY` adds `W_i` (one more loop over the bonds).
+/// Pass A of the projected Newton method: the gathered terms, the block `B_i`, the energy
+/// `W_i` and what the Hessian product reads ([`VertexHessian`]).
+#[inline]
+pub fn newton_terms(
+    model: &Model,
+    y: &[Vec3],
+    i: usize,
+    hessian: &mut VertexHessian,
+) -> (NeighborTerms, Sym3, Real) {
+    let t = evaluate::<true, true>(model, y, i, hessian);
+    (t.neighbor, t.block, t.energy)
+}
+
+/// The body of pass A; `ENERGY` adds `W_i` (one more loop over the bonds), `HESSIAN` fills
+/// `hessian` ([`VertexHessian`]).
 #[inline(always)]
-fn evaluate<const ENERGY: bool>(model: &Model, y: &[Vec3], i: usize) -> VertexTerms {
+fn evaluate<const ENERGY: bool, const HESSIAN: bool>(
+    model: &Model,
+    y: &[Vec3],
+    i: usize,
+    hessian: &mut VertexHessian,
+) -> VertexTerms {
     let yi = y[i];
     let bonds = model.bonds(i);
     let neighbors = &model.bond_neighbor[bonds.clone()];
@@ -184,6 +204,11 @@ fn evaluate<const ENERGY: bool>(model: &Model, y: &[Vec3], i: usize) -> VertexTe
             }
         }
     }
+    if HESSIAN {
+        *hessian = VertexHessian::new(&mc.material, &svd, clamped, p_hat, volume);
+        hessian.normal = if has_normal { normal } else { Vec3::ZERO };
+        hessian.inv_normal_length = if has_normal { inv_normal_length } else { 0.0 };
+    }
     let stress = stress_m * kinv;
     // ∂W/∂n = w⊥ G n̄, then through n = N/|N|.
     let normal_gradient = if has_normal {
@@ -254,9 +279,30 @@ fn gather_gradient<'a>(
     neighbor: impl Fn(usize) -> &'a NeighborTerms,
     block: impl Fn(usize) -> Sym3,
 ) -> (Vec3, Sym3) {
-    let yj = y[j];
+    let gradient = gather_bonds(model, y, y, j, &neighbor);
     let bonds = model.bonds(j);
     let valence = bonds.len() as Real;
+    // a loop of its own: fewer live accumulators in the bond loop
+    let mut diagonal = block(j) * valence;
+    for &i in &model.bond_neighbor[bonds] {
+        diagonal += block(i as usize);
+    }
+    (gradient, diagonal)
+}
+
+/// The gather of pass B: `Σ_i ∂W_i/∂y_j` from the terms of j's 1-ring, with the residual
+/// differences taken of `x` and the normal's wings of `y` (`x = y` for the gradient, `x = v`
+/// for the Hessian product of [`hessian_product_terms`]).
+#[inline(always)]
+pub(crate) fn gather_bonds<'a>(
+    model: &Model,
+    y: &[Vec3],
+    x: &[Vec3],
+    j: usize,
+    neighbor: &impl Fn(usize) -> &'a NeighborTerms,
+) -> Vec3 {
+    let xj = x[j];
+    let bonds = model.bonds(j);
     let neighbors = &model.bond_neighbor[bonds.clone()];
     let rest_bonds = &model.bond_rest[bonds.clone()];
     let wings = &model.bond_wings[bonds.clone()];
@@ -267,19 +313,14 @@ fn gather_gradient<'a>(
     {
         let i = i as usize;
         let t = neighbor(i);
-        let yi = y[i];
         // ∂W_i/∂y_j through M_i and through the residual r̃_ij (module docs; ω_ij = ω_ji) …
-        gradient += (t.bond_matrix * xi_ji + t.residual_block * (yj - yi)) * w;
+        gradient += (t.bond_matrix * xi_ji + t.residual_block * (xj - x[i])) * w;
         // … and through the normal N_i: triangles (i, j, k₊) and (i, k₋, j).
+        let yi = y[i];
         let pick = |k: u32| if k == NO_VERTEX { yi } else { y[k as usize] };
         gradient += (pick(plus) - pick(minus)).cross(t.normal_gradient);
     }
-    // a loop of its own: fewer live accumulators in the one above
-    let mut diagonal = block(j) * valence;
-    for &i in neighbors {
-        diagonal += block(i as usize);
-    }
-    (gradient, diagonal)
+    gradient
 }
 
 /// `(H Δ)_j = m_j Δ_j + h² Σ_i (B_i + B_j)(Δ_j − Δ_i)`: the linearised system of Eq. 24 applied

@@ -133,6 +133,7 @@ pub fn project_obstacles_swept(
                 let q = o.motion.apply(body, t1);
                 let n = o.motion.rotation(t1) * n0;
                 let rest = *p - q;
+                let leaving = rest.dot(n) >= 0.0;
                 let slide = rest - n * rest.dot(n).min(0.0);
                 // the slide, swept against the obstacles as they are at t1; it starts on the
                 // thickened surface, so it is stopped only where it would come within half the
@@ -141,10 +142,12 @@ pub fn project_obstacles_swept(
                 let f =
                     earliest_contact(model, xi, 0.5, q, q + slide, t1, t1).map_or(1.0, |(f, _)| f);
                 *p = q + slide * f;
-                // advancement stops within its tolerance of the surface: land on it
+                // advancement stops within its tolerance of the surface: land on it — unless
+                // the vertex was leaving (a vertex starting within the tolerance would
+                // otherwise be put back on the surface every iteration: sticking)
                 let (d, n) = o.distance_at(*p, t1);
                 let d = d - xi;
-                if d < advancement_tolerance(o.thickness + xi) {
+                if d < advancement_tolerance(o.thickness + xi) && !leaving {
                     *p -= n * d;
                 }
             }

@@ -54,18 +54,21 @@ pub enum SolverMethod {
     Descent,
     /// [`SolverMethod::Descent`] with Chebyshev acceleration (Wang & Yang's method).
     DescentChebyshev,
+    /// Projected Newton: Gauss–Newton Hessian, PCG, Armijo (`solver::projected_newton`).
+    NewtonPcg,
     /// Inexact Newton (the reference solution `y*`).
     Newton,
 }
 
 impl SolverMethod {
     /// Every method, in the order the reports list them.
-    pub const ALL: [SolverMethod; 6] = [
+    pub const ALL: [SolverMethod; 7] = [
         SolverMethod::Ppd,
         SolverMethod::PpdChebyshev,
         SolverMethod::PpdAnderson,
         SolverMethod::Descent,
         SolverMethod::DescentChebyshev,
+        SolverMethod::NewtonPcg,
         SolverMethod::Newton,
     ];
 
@@ -77,6 +80,7 @@ impl SolverMethod {
             SolverMethod::PpdAnderson => "ppd-anderson",
             SolverMethod::Descent => "descent",
             SolverMethod::DescentChebyshev => "descent-chebyshev",
+            SolverMethod::NewtonPcg => "newton-pcg",
             SolverMethod::Newton => "newton",
         }
     }

@@ -24,10 +24,13 @@
 
 pub mod convergence;
 pub mod fixed_point;
+pub mod hessian;
 pub mod kernels;
 mod local;
 pub mod method;
 mod newton;
+mod projected_newton;
+pub mod residual;
 pub mod self_contact;
 
 use crate::contact::ContactParams;
@@ -50,7 +53,10 @@ pub struct SolverParams {
     pub time_step: Real,
     /// Most global iterations per step.
     pub max_iterations: usize,
-    /// Convergence: stop when every vertex moved less than this in an iteration [m].
+    /// Convergence: stop when the largest force residual ([`residual`]) is at most this, relative
+    /// to the vertex's weight at 9.81 m/s² (0: never on the force).
+    pub force_tolerance: Real,
+    /// Stagnation: also stop when every vertex moved less than this in an iteration [m] (0: off).
     pub tolerance: Real,
     /// Jacobi sweeps on the linearised system per global iteration (Fig. 5; default 1).
     pub jacobi_sweeps: usize,
@@ -76,7 +82,8 @@ impl Default for SolverParams {
         SolverParams {
             time_step: 1e-3,
             max_iterations: 50,
-            tolerance: 1e-5,
+            force_tolerance: 1e-2,
+            tolerance: 0.0,
             jacobi_sweeps: 1,
             step_length: true,
             contact: ContactParams::default(),
@@ -100,6 +107,12 @@ impl SolverParams {
         }
         if self.max_iterations == 0 {
             return Err("solver.max_iterations must be ≥ 1".into());
+        }
+        if !(self.force_tolerance.is_finite() && self.force_tolerance >= 0.0) {
+            return Err(format!(
+                "solver.force_tolerance must be ≥ 0, got {}",
+                self.force_tolerance
+            ));
         }
         if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
             return Err(format!(
@@ -136,6 +149,13 @@ pub struct StepReport {
     pub iterations: usize,
     /// `max_i |y_iᵏ⁺¹ − y_iᵏ|` of the last iteration [m].
     pub residual: Real,
+    /// The largest relative force residual at the step's result ([`residual`]), measured after
+    /// the local step and the final CCD pass.
+    pub force_residual: Real,
+    /// Its mean over the free vertices.
+    pub mean_force_residual: Real,
+    /// The iterations stopped at `max_iterations` without meeting a tolerance.
+    pub at_cap: bool,
     /// Vertices in contact with an obstacle at the end of the step.
     pub obstacle_contacts: usize,
     /// Self-contact pairs (vertex–triangle + edge–edge) active in the last local step.
@@ -199,6 +219,13 @@ pub struct Solver {
     pub potential_trace: Option<Vec<Real>>,
     /// The state of the accelerations and energy checks ([`method`]).
     acceleration: Acceleration,
+    /// Buffers of `newton-pcg` ([`projected_newton`]).
+    newton: projected_newton::NewtonScratch,
+    /// The largest relative force residual at the iterate the last iteration started from
+    /// (infinite when the method does not measure it).
+    iteration_force_residual: Real,
+    /// Per-vertex residual `r` of the final measurement.
+    final_residual: Vec<Vec3>,
 }
 
 impl Solver {
@@ -222,6 +249,9 @@ impl Solver {
             previous: Vec::new(),
             potential_trace: None,
             acceleration: Acceleration::default(),
+            newton: Default::default(),
+            iteration_force_residual: Real::INFINITY,
+            final_residual: Vec::new(),
         }
     }
 
@@ -238,8 +268,12 @@ impl Solver {
                 c.timings.broad_phase + c.timings.ccd + c.timings.local
             });
 
-        let mut report = StepReport::default();
+        let mut report = StepReport {
+            at_cap: true,
+            ..Default::default()
+        };
         let mut last_local_step = 0;
+        let force_tolerance = self.params.force_tolerance;
         for k in 0..self.params.max_iterations {
             let clock = Instant::now();
             let moved = self.iteration(model, state, k, &mut last_local_step);
@@ -250,7 +284,8 @@ impl Solver {
             if !moved.is_finite() {
                 return Err(self.divergence(model, state.time));
             }
-            if moved < self.params.tolerance {
+            if self.iteration_force_residual <= force_tolerance || moved < self.params.tolerance {
+                report.at_cap = false;
                 break;
             }
         }
@@ -277,6 +312,9 @@ impl Solver {
             report.contact_pairs = contact.active_pairs;
             timings += contact.timings;
         }
+        let clock = Instant::now();
+        (report.force_residual, report.mean_force_residual) = self.measure_force_residual(model);
+        timings.global += clock.elapsed().as_secs_f64();
         let inv_h = 1.0 / h;
         state
             .velocities
@@ -308,8 +346,10 @@ impl Solver {
             }
             self.previous.copy_from_slice(&self.iterate);
         }
+        self.iteration_force_residual = Real::INFINITY;
         let moved = match self.params.method {
             SolverMethod::Ppd => self.global_iteration(model),
+            SolverMethod::NewtonPcg => self.newton_pcg_iteration(model, state, t1),
             SolverMethod::Newton => self.newton_iteration(model, t1),
             SolverMethod::PpdAnderson => self.anderson_iteration(model),
             _ => self.chebyshev_or_descent_iteration(model),
@@ -343,6 +383,8 @@ impl Solver {
         }
         let method = self.params.method;
         self.acceleration.newton_initial_gradient = 0.0;
+        self.newton.initial_norm = 0.0;
+        self.newton.cg_iterations = 0;
         if method.checks_energy() || method == SolverMethod::PpdAnderson {
             let g0 = self.potential(model);
             let rho = self.params.chebyshev_rho;
@@ -560,14 +602,16 @@ impl Solver {
         // pass B
         let (terms, blocks, predicted) = (&self.neighbor_terms, &self.blocks, &self.predicted);
         let (contacts, no_obstacles) = (&self.contacts, model.obstacles.is_empty());
-        let pass_b = |j: usize| -> (Vec3, Sym3, Vec3) {
+        // r, D⁻¹, Δ and the relative force residual at y (solver::residual)
+        let pass_b = |j: usize| -> (Vec3, Sym3, Vec3, Real) {
             if model.kinematic[j] {
-                return (Vec3::ZERO, Sym3::ZERO, Vec3::ZERO);
+                return (Vec3::ZERO, Sym3::ZERO, Vec3::ZERO, 0.0);
             }
             let (gradient, diagonal) =
                 kernels::gradient_and_diagonal_split(model, terms, blocks, y, j);
             let m = model.masses[j];
             let r = (predicted[j] - y[j]) * m - gradient * h2;
+            let force = residual::relative_residual(model, &contacts[j], r, h2, j);
             let block = Sym3::from_scale(m) + diagonal * h2;
             let dinv = match descent {
                 None => block.inverse(),
@@ -585,32 +629,41 @@ impl Solver {
             } else {
                 local::constrain_update(&contacts[j], &dinv.to_mat3(), d)
             };
-            (r, dinv, d)
+            (r, dinv, d, force)
         };
-        if extra_sweeps {
+        self.iteration_force_residual = if extra_sweeps {
             self.residual
                 .par_chunks_mut(CHUNK)
                 .zip(self.delta.par_chunks_mut(CHUNK))
                 .zip(self.inverse_diagonal.par_chunks_mut(CHUNK))
                 .enumerate()
-                .for_each(|(c, ((rs, ds), dinvs))| {
+                .map(|(c, ((rs, ds), dinvs))| {
+                    let mut worst: Real = 0.0;
                     for (k, ((r, d), dinv)) in rs.iter_mut().zip(ds).zip(dinvs).enumerate() {
-                        (*r, *dinv, *d) = pass_b(c * CHUNK + k);
+                        let force;
+                        (*r, *dinv, *d, force) = pass_b(c * CHUNK + k);
+                        worst = max_or_nan(worst, force);
                     }
-                });
+                    worst
+                })
+                .reduce(|| 0.0, max_or_nan)
         } else {
             // one sweep: keep only Δ and the step length's numerator Δ·r
             self.delta
                 .par_chunks_mut(CHUNK)
                 .zip(self.delta_dot_residual.par_chunks_mut(CHUNK))
                 .enumerate()
-                .for_each(|(c, (ds, drs))| {
+                .map(|(c, (ds, drs))| {
+                    let mut worst: Real = 0.0;
                     for (k, (d, dr)) in ds.iter_mut().zip(drs).enumerate() {
-                        let (rj, _, dj) = pass_b(c * CHUNK + k);
+                        let (rj, _, dj, force) = pass_b(c * CHUNK + k);
                         (*d, *dr) = (dj, dj.dot(rj));
+                        worst = max_or_nan(worst, force);
                     }
-                });
-        }
+                    worst
+                })
+                .reduce(|| 0.0, max_or_nan)
+        };
 
         // extra Jacobi sweeps Δ += D⁻¹ (r − HΔ)
         for _ in 1..sweeps {
@@ -675,6 +728,58 @@ impl Solver {
                 moved
             })
             .reduce(|| 0.0, max_or_nan)
+    }
+
+    /// The force residual of the current iterate ([`residual`]): largest and mean relative value
+    /// over the free vertices, with the obstacle reactions of the last projection and the
+    /// self-contact barrier's push.
+    fn measure_force_residual(&mut self, model: &Model) -> (Real, Real) {
+        let h2 = self.params.time_step.powi(2);
+        let n = self.iterate.len();
+        let y = &self.iterate;
+        self.neighbor_terms
+            .par_chunks_mut(CHUNK)
+            .zip(self.blocks.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, (terms, blocks))| {
+                for (k, (t, b)) in terms.iter_mut().zip(blocks).enumerate() {
+                    (*t, *b) = kernels::gather_terms(model, y, c * CHUNK + k);
+                }
+            });
+        if self.final_residual.len() != n {
+            self.final_residual = vec![Vec3::ZERO; n];
+        }
+        let (terms, blocks, predicted) = (&self.neighbor_terms, &self.blocks, &self.predicted);
+        self.final_residual
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(j, r)| {
+                *r = if model.kinematic[j] {
+                    Vec3::ZERO
+                } else {
+                    let (g, _) = kernels::gradient_and_diagonal_split(model, terms, blocks, y, j);
+                    (predicted[j] - y[j]) * model.masses[j] - g * h2
+                };
+            });
+        if let Some(contact) = &self.self_contact {
+            contact.add_barrier_forces(model, &self.iterate, &mut self.final_residual);
+        }
+        let (r, contacts) = (&self.final_residual, &self.contacts);
+        let partial: Vec<(Real, Real)> = (0..n)
+            .into_par_iter()
+            .chunks(CHUNK)
+            .map(|idx| {
+                idx.into_iter().fold((0.0, 0.0), |(worst, sum), j| {
+                    let rho = residual::relative_residual(model, &contacts[j], r[j], h2, j);
+                    (max_or_nan(worst, rho), sum + rho)
+                })
+            })
+            .collect();
+        let free = model.kinematic.iter().filter(|k| !**k).count().max(1);
+        let (worst, sum) = partial
+            .iter()
+            .fold((0.0, 0.0), |(w, s), &(pw, ps)| (max_or_nan(w, pw), s + ps));
+        (worst, sum / free as Real)
     }
 
     /// `product = H delta` (kinematic rows zero).

@@ -27,7 +27,7 @@ use crate::contact::barrier::log_barrier_derivative;
 use crate::contact::clamp::{clamp_to_time_of_impact, ClampOutcome};
 use crate::contact::grid::Aabb;
 use crate::contact::local_step::{barrier_descent, DescentScratch};
-use crate::contact::pairs::{ContactPair, ContactTopology, PairKind};
+use crate::contact::pairs::{ContactPair, ContactTopology, PairGeometry, PairKind};
 use crate::contact::ContactParams;
 use crate::math::{Real, Vec3};
 use crate::model::Model;
@@ -479,6 +479,30 @@ impl SelfContact {
             }
         }
         self.timings.local += clock.elapsed().as_secs_f64();
+    }
+
+    /// Adds the barrier's push on the pairs of the last local step at `y` to `r`, per vertex
+    /// in the units of the step's residual `m (ỹ − y) − h² ∇E`: `m_v` times the displacement
+    /// `−μ ∂Ψ/∂y_v` that the local step's objective (Eq. 47) balances. Summed in pair order.
+    pub fn add_barrier_forces(&self, model: &Model, y: &[Vec3], r: &mut [Vec3]) {
+        let pushes: Vec<(usize, PairGeometry, Real)> = self
+            .near
+            .par_iter()
+            .enumerate()
+            .filter_map(|(i, p)| {
+                let g = p.geometry(y);
+                let push = p.weight * p.barrier.derivative(g.distance);
+                (push != 0.0).then_some((i, g, push))
+            })
+            .collect();
+        for (i, g, push) in pushes {
+            for (&v, &c) in self.near[i].vertices.iter().zip(&g.coefficients) {
+                let v = v as usize;
+                if !model.kinematic[v] {
+                    r[v] -= g.normal * (push * c * model.masses[v]);
+                }
+            }
+        }
     }
 
     /// The final CCD pass: clamps `y` from the last certified configuration with no threshold.

@@ -86,7 +86,7 @@ fn print_header(r: &SceneBench) {
     );
     println!("ms per simulated frame (1/60 s):");
     println!(
-        "{:>7} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>11} {:>9} {:>8}",
+        "{:>7} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>11} {:>9} {:>8} {:>7} {:>9} {:>10}",
         "threads",
         "total",
         "global",
@@ -97,13 +97,16 @@ fn print_header(r: &SceneBench) {
         "iter/step",
         "pairs mean",
         "pairs max",
-        "clamped"
+        "clamped",
+        "at cap",
+        "unsolved",
+        "worst res"
     );
 }
 
 fn print_row(r: &SceneBench) {
     println!(
-        "{:>7} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>9.2} {:>11.1} {:>9} {:>8}",
+        "{:>7} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>9.2} {:>11.1} {:>9} {:>8} {:>6.0}% {:>8.0}% {:>10.2e}",
         r.threads,
         r.ms_per_frame,
         r.global_ms,
@@ -114,6 +117,9 @@ fn print_row(r: &SceneBench) {
         r.iterations_per_step,
         r.contact_pairs_mean,
         r.contact_pairs_max,
-        r.clamped_vertices
+        r.clamped_vertices,
+        r.steps_at_cap * 100.0,
+        r.steps_unsolved * 100.0,
+        r.force_residual_max
     );
 }

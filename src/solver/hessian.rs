@@ -1,0 +1,194 @@
+//! The Hessian of the elastic energy for the projected Newton method (`solver.method =
+//! "newton-pcg"`, [`super::projected_newton`]), applied matrix-free with the same two gathers
+//! as the gradient ([`super::kernels`]).
+//!
+//! Per vertex i the energy is `W_i = V_i Ψ(F_i) + Σ_j ω_ij r̃_ijᵀ W̄_i r̃_ij` with
+//! `F_i = M_i K_i⁻¹`. Linearised in a displacement `v` (the Gauss–Newton form):
+//!
+//! ```text
+//! dM_i = Σ_j ω_ij (v_j − v_i) ξ_ijᵀ + w⊥ dn_i n̄_iᵀ,   dn_i = (I − n nᵀ) dN_i / |N_i|,
+//! dN_i = Σ_fans (v_a − v_i) × (y_b − y_i) + (y_a − y_i) × (v_b − v_i)
+//! dP_i = V_i ℍ⁺_i : (dM_i K_i⁻¹)                  (ℍ⁺ = ∂²Ψ/∂F², projected to PSD)
+//! ```
+//!
+//! and `H v = Σ_i J_iᵀ dP_i + Σ_i Σ_j ω_ij J_r,ijᵀ 2W̄ F⁻¹ (v_j − v_i)` with `J_i = ∂F_i/∂y`.
+//! Left out (so `H` is positive semi-definite, and exact at a stress-free configuration without
+//! bending): the second derivative of the normal times the stress, and the dependence of the
+//! bending residual `r̃ = F⁻¹e − ξ` on `F` (bending is weak; its `F⁻¹`-part is kept).
+//!
+//! **ℍ⁺ in the singular-value frame** (Teran et al. 2005; Smith et al. 2019). With
+//! `F = U Σ Vᵀ`, `dF̂ = Uᵀ dF V` and `ψ_a = ∂Ψ/∂σ_a`, `∂P̂/∂F̂` splits into a 3×3 block on the
+//! diagonal entries, `∂²Ψ/∂σ_a∂σ_b`, and for each pair a < b a 2×2 block on
+//! `(dF̂_ab, dF̂_ba)` with eigenvalues `(ψ_a − ψ_b)/(σ_a − σ_b)` on `(1, 1)/√2` and
+//! `(ψ_a + ψ_b)/(σ_a + σ_b)` on `(1, −1)/√2`. Each is clamped at zero (the 3×3 block through
+//! its eigenvalues), which projects ℍ to the nearest PSD matrix.
+
+use super::kernels::{gather_bonds, NeighborTerms};
+use crate::material::Material;
+use crate::math::{outer, svd::svd3, svd::Svd3, Mat3, Real, Sym3, Vec3};
+use crate::model::Model;
+
+/// What the Hessian product reads of vertex i (module docs), filled by pass A.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct VertexHessian {
+    /// `U` of `F_i = U Σ Vᵀ`.
+    pub u: Mat3,
+    /// `V` of `F_i = U Σ Vᵀ`.
+    pub v: Mat3,
+    /// `V_i ∂²Ψ/∂σ²`, projected to PSD.
+    pub principal: Sym3,
+    /// `V_i` × the clamped eigenvalues of the pairs (01, 02, 12) on `(1, 1)/√2`…
+    pub twist_sum: Vec3,
+    /// … and on `(1, −1)/√2`.
+    pub twist_difference: Vec3,
+    /// The unit deformed normal `n_i` (zero for a collapsed 1-ring).
+    pub normal: Vec3,
+    /// `1/|N_i|` (zero for a collapsed 1-ring).
+    pub inv_normal_length: Real,
+}
+
+/// Pairs of principal directions, in the order of the `Vec3` slots.
+const PAIRS: [(usize, usize); 3] = [(0, 1), (0, 2), (1, 2)];
+
+impl VertexHessian {
+    /// ℍ⁺ at the (clamped) principal stretches `sigma`, with principal stress `psi`, for a
+    /// vertex of volume `volume` (the normal is set by the caller).
+    pub fn new(material: &Material, svd: &Svd3, sigma: Vec3, psi: Vec3, volume: Real) -> Self {
+        let diagonal = material.principal_stiffness(sigma);
+        let cross = material.principal_cross_stiffness(sigma);
+        let principal = project_psd(Sym3 {
+            xx: diagonal.x,
+            yy: diagonal.y,
+            zz: diagonal.z,
+            xy: cross.x,
+            xz: cross.y,
+            yz: cross.z,
+        });
+        let mut twist_sum = Vec3::ZERO;
+        let mut twist_difference = Vec3::ZERO;
+        for (slot, (a, b)) in PAIRS.into_iter().enumerate() {
+            let gap = sigma[a] - sigma[b];
+            // (ψ_a − ψ_b)/(σ_a − σ_b), or its limit ∂²Ψ/∂σ_a² − ∂²Ψ/∂σ_a∂σ_b
+            let sum_mode = if gap.abs() > 1e-6 * (sigma[a].abs() + sigma[b].abs()) {
+                (psi[a] - psi[b]) / gap
+            } else {
+                0.5 * (diagonal[a] + diagonal[b]) - cross[slot]
+            };
+            let difference_mode = (psi[a] + psi[b]) / (sigma[a] + sigma[b]);
+            twist_sum[slot] = sum_mode.max(0.0) * volume;
+            twist_difference[slot] = if difference_mode.is_finite() {
+                difference_mode.max(0.0) * volume
+            } else {
+                0.0
+            };
+        }
+        VertexHessian {
+            u: svd.u,
+            v: svd.v,
+            principal: principal * volume,
+            twist_sum,
+            twist_difference,
+            normal: Vec3::ZERO,
+            inv_normal_length: 0.0,
+        }
+    }
+
+    /// `V_i ℍ⁺ : dF` (module docs).
+    #[inline]
+    pub fn apply(&self, df: &Mat3) -> Mat3 {
+        let rotated = self.u.transpose() * *df * self.v;
+        let entry = |r: usize, c: usize| rotated.col(c)[r];
+        let d = self
+            .principal
+            .mul_vec3(Vec3::new(entry(0, 0), entry(1, 1), entry(2, 2)));
+        let mut p = Mat3::from_diagonal(d);
+        for (slot, (a, b)) in PAIRS.into_iter().enumerate() {
+            let (x, y) = (entry(a, b), entry(b, a));
+            let (s, t) = (0.5 * (x + y), 0.5 * (x - y));
+            let (ls, lt) = (self.twist_sum[slot] * s, self.twist_difference[slot] * t);
+            p.col_mut(b)[a] = ls + lt;
+            p.col_mut(a)[b] = ls - lt;
+        }
+        self.u * p * self.v.transpose()
+    }
+}
+
+/// The nearest positive semi-definite matrix: `(A + |A|)/2`, `|A| = V |Σ| Vᵀ` from the SVD.
+fn project_psd(a: Sym3) -> Sym3 {
+    if a.xy == 0.0 && a.xz == 0.0 && a.yz == 0.0 {
+        return Sym3 {
+            xx: a.xx.max(0.0),
+            yy: a.yy.max(0.0),
+            zz: a.zz.max(0.0),
+            ..Sym3::ZERO
+        };
+    }
+    let svd = svd3(&a.to_mat3());
+    let abs = Sym3::sandwich_diag(&svd.v, svd.sigma.abs());
+    (a + abs) * 0.5
+}
+
+/// Pass A of the Hessian product at positions `y`, displacement `v`: what the gather of
+/// vertex i's neighbours reads (the [`NeighborTerms`] of the linearised gradient, module docs).
+/// `neighbors[i].residual_block` is the bending block `C_i = 2F⁻ᵀW̄F⁻¹` of the last pass A.
+#[inline]
+pub fn product_terms(
+    model: &Model,
+    y: &[Vec3],
+    hessian: &[VertexHessian],
+    neighbors: &[NeighborTerms],
+    v: &[Vec3],
+    i: usize,
+) -> NeighborTerms {
+    let (yi, vi) = (y[i], v[i]);
+    let bonds = model.bonds(i);
+    let mut dm = Mat3::ZERO;
+    let mut dv_sum = Vec3::ZERO;
+    for ((&j, &xi), &w) in model.bond_neighbor[bonds.clone()]
+        .iter()
+        .zip(&model.bond_rest[bonds.clone()])
+        .zip(&model.bond_weight[bonds])
+    {
+        let dv = (v[j as usize] - vi) * w;
+        dm += outer(dv, xi);
+        dv_sum += dv;
+    }
+    let h = &hessian[i];
+    let mut fan_difference = Vec3::ZERO;
+    let has_normal = h.inv_normal_length > 0.0;
+    let rest_normal = model.rest_normals[i];
+    let w_perp = model.normal_weight[i];
+    let mut dn_sum = Vec3::ZERO;
+    for &[a, b] in &model.fan_pairs[model.fans(i)] {
+        let (a, b) = (a as usize, b as usize);
+        dn_sum += (v[a] - vi).cross(y[b] - yi) + (y[a] - yi).cross(v[b] - vi);
+        fan_difference += y[a] - y[b];
+    }
+    if has_normal {
+        let n = h.normal;
+        let dn = (dn_sum - n * n.dot(dn_sum)) * h.inv_normal_length;
+        dm += outer(dn, rest_normal * w_perp);
+    }
+    let kinv = model.inverse_shape_tensor[i];
+    let dg = h.apply(&(dm * kinv)) * kinv;
+    let normal_gradient = if has_normal {
+        let g = dg * (rest_normal * w_perp);
+        (g - h.normal * h.normal.dot(g)) * h.inv_normal_length
+    } else {
+        Vec3::ZERO
+    };
+    let c = neighbors[i].residual_block;
+    let self_gradient = -(dg * model.bond_sum[i]) - c * dv_sum + fan_difference.cross(normal_gradient);
+    NeighborTerms {
+        bond_matrix: -dg,
+        residual_block: c,
+        normal_gradient,
+        self_gradient,
+    }
+}
+
+/// Pass B of the Hessian product: `(∇²E v)_j` gathered over j's 1-ring from [`product_terms`].
+#[inline]
+pub fn product_gather(model: &Model, y: &[Vec3], terms: &[NeighborTerms], v: &[Vec3], j: usize) -> Vec3 {
+    gather_bonds(model, y, v, j, &|i| &terms[i])
+}
