@@ -102,6 +102,32 @@ pub enum SdfError {
     },
 }
 
+/// The grid [`SignedDistanceGrid::build`] lays over a mesh whose box has `extent` (longest
+/// side > 0): the cell size, the padding in cells, and the nodes along x, y, z (saturating, so
+/// no input overflows).
+pub fn grid_layout(extent: Vec3, resolution: usize, padding: Real) -> (Real, usize, [usize; 3]) {
+    let cell = extent.max_element() / resolution.max(1) as Real;
+    let pad = PAD_CELLS.saturating_add((padding / cell).ceil() as usize);
+    let dims = [0, 1, 2].map(|a| {
+        ((extent[a] / cell).ceil() as usize)
+            .saturating_add(pad.saturating_mul(2))
+            .saturating_add(1)
+    });
+    (cell, pad, dims)
+}
+
+/// Bytes a grid of `nodes` nodes over a mesh of `triangles` triangles takes while it is built
+/// (the node values and nearest triangles it keeps, the distance, nearest, stamp and offset
+/// arrays of the build, the sign pass's crossings), an upper estimate for
+/// [`crate::scene::resources`].
+pub fn build_bytes(nodes: u128, triangles: u128) -> u128 {
+    const PER_NODE: u128 = 8 + 4 + 8 + 4 + 4 + 8 + 1 + 8;
+    const PER_TRIANGLE: u128 = 512;
+    nodes
+        .saturating_mul(PER_NODE)
+        .saturating_add(triangles.saturating_mul(PER_TRIANGLE))
+}
+
 /// The signed distance (negative inside) of a closed triangle mesh, sampled at the nodes of a
 /// regular grid. See the module documentation for how it is built and queried.
 #[derive(Clone, PartialEq)]
@@ -162,14 +188,9 @@ impl SignedDistanceGrid {
         if !(longest.is_finite() && longest > 0.0) {
             return Err(size_error("the mesh has no extent".into()));
         }
-        let cell = longest / resolution as Real;
-        let pad = PAD_CELLS + (padding / cell).ceil() as usize;
+        let (cell, pad, dims) = grid_layout(extent, resolution, padding);
         let origin = lo - Vec3::splat(pad as Real * cell);
-        let mut dims = [0usize; 3];
-        for a in 0..3 {
-            dims[a] = (extent[a] / cell).ceil() as usize + 2 * pad + 1;
-        }
-        let nodes = dims[0] * dims[1] * dims[2];
+        let nodes = dims[0].saturating_mul(dims[1]).saturating_mul(dims[2]);
         if nodes > MAX_NODES {
             return Err(size_error(format!(
                 "a grid of {}×{}×{} nodes is too large (the padding {padding} m is {pad} cells)",

@@ -853,6 +853,26 @@ impl ObstacleSpec {
         Ok((self.transform.unwrap_or_default().apply(&mesh), source))
     }
 
+    /// A mesh obstacle's signed distance grid before it is built: `(nodes, triangles)` of the
+    /// grid [`SignedDistanceGrid::build`] would make (the mesh is loaded for its box); `None`
+    /// for other shapes or when the mesh cannot be loaded (the build reports that).
+    pub(crate) fn sdf_size(&self, base_dir: &Path) -> Option<(u128, u128)> {
+        if self.shape != "mesh" {
+            return None;
+        }
+        let (mesh, _) = self.load_mesh(base_dir).ok()?;
+        let (lo, hi) = mesh.bounding_box();
+        let extent = hi - lo;
+        if !(extent.max_element().is_finite() && extent.max_element() > 0.0) {
+            return None;
+        }
+        let resolution = self.resolution.unwrap_or(sdf::DEFAULT_RESOLUTION);
+        let padding = self.thickness + default_thickness();
+        let (_, _, dims) = sdf::grid_layout(extent, resolution, padding);
+        let nodes = dims.iter().fold(1u128, |n, &d| n.saturating_mul(d as u128));
+        Some((nodes, mesh.triangle_count() as u128))
+    }
+
     /// The model's obstacles, mesh files looked up relative to the current directory.
     pub fn to_obstacles(&self) -> Result<Vec<Obstacle>, String> {
         self.to_obstacles_in(Path::new(""))
