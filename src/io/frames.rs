@@ -150,6 +150,18 @@ fn first_non_finite(positions: &[Vec3]) -> Option<(usize, usize, f64)> {
     })
 }
 
+/// The frame number of a frame file name, `frame_NNNNN.ply` or `.obj`.
+fn frame_number(name: &str) -> Option<usize> {
+    let stem = name
+        .strip_prefix("frame_")?
+        .strip_suffix(".ply")
+        .or_else(|| name.strip_prefix("frame_")?.strip_suffix(".obj"))?;
+    if stem.is_empty() || !stem.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    stem.parse().ok()
+}
+
 /// Writes the frames of one run into an output directory.
 ///
 /// Frames must be written in order with consecutive numbers; the first frame written may have
@@ -198,6 +210,52 @@ impl FrameWriter {
             }
         }
         let pc2 = Self::open_pc2(dir, num_points, 0)?;
+        Ok(Self {
+            dir: dir.to_path_buf(),
+            format,
+            triangles,
+            num_points,
+            frame_rate,
+            pc2,
+            start_frame: 0,
+        })
+    }
+
+    /// Reopens the output of a run in `dir` to continue after `last_frame` (`run --resume`):
+    /// `animation.pc2` keeps its samples of frames `0..=last_frame` and loses the rest
+    /// ([`Pc2Writer::resume`]), and frame files (`frame_NNNNN.ply|obj`) numbered after
+    /// `last_frame` are removed. Fails, naming the file, when the point cache does not hold
+    /// those frames for `num_points` points.
+    pub fn resume(
+        dir: &Path,
+        format: MeshFormat,
+        triangles: Vec<[u32; 3]>,
+        num_points: usize,
+        frame_rate: f64,
+        last_frame: usize,
+    ) -> Result<Self, IoError> {
+        let path = dir.join(PC2_FILE_NAME);
+        let pc2 =
+            Pc2Writer::resume(&path, num_points, last_frame + 1).map_err(|e| IoError::Read {
+                path: path.clone(),
+                message: os_message(&e),
+            })?;
+        let entries = fs::read_dir(dir).map_err(|e| IoError::Read {
+            path: dir.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        for entry in entries.flatten() {
+            let name = entry.file_name();
+            let Some(frame) = name.to_str().and_then(frame_number) else {
+                continue;
+            };
+            if frame > last_frame {
+                fs::remove_file(entry.path()).map_err(|e| IoError::Write {
+                    path: entry.path(),
+                    message: e.to_string(),
+                })?;
+            }
+        }
         Ok(Self {
             dir: dir.to_path_buf(),
             format,

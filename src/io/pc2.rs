@@ -111,6 +111,65 @@ impl Pc2Writer {
         })
     }
 
+    /// Reopens the PC2 file at `path` to append after its first `keep` samples (resuming a
+    /// run): the header must describe `num_points` points, one sample per frame from frame 0,
+    /// and at least `keep` complete samples. The count is set to `keep` (and synced) before the
+    /// file is cut after them, so the file stays valid at every moment.
+    pub fn resume(path: &Path, num_points: usize, keep: usize) -> io::Result<Self> {
+        let mut file = OpenOptions::new()
+            .read(true)
+            .write(true)
+            .open(path)
+            .map_err(|e| with_path(path, e))?;
+        let mut header = [0u8; PC2_HEADER_LEN as usize];
+        std::io::Read::read_exact(&mut file, &mut header)
+            .map_err(|_| invalid_data(path, "shorter than a PC2 header".into()))?;
+        let int =
+            |o: usize| i32::from_le_bytes([header[o], header[o + 1], header[o + 2], header[o + 3]]);
+        let float =
+            |o: usize| f32::from_le_bytes([header[o], header[o + 1], header[o + 2], header[o + 3]]);
+        if &header[0..12] != PC2_SIGNATURE || int(12) != PC2_VERSION {
+            return Err(invalid_data(path, "not a POINTCACHE2 file".into()));
+        }
+        let (points, start_frame, sample_rate, samples) = (int(16), float(20), float(24), int(28));
+        if points as i64 != num_points as i64 || start_frame != 0.0 || sample_rate != 1.0 {
+            return Err(invalid_data(
+                path,
+                format!(
+                    "the cache has {points} points from frame {start_frame} every                      {sample_rate} frames; the run has {num_points} points from frame 0"
+                ),
+            ));
+        }
+        let sample_len = num_points as u64 * 12;
+        let length = file.metadata().map_err(|e| with_path(path, e))?.len();
+        let complete =
+            (length.saturating_sub(PC2_HEADER_LEN) / sample_len.max(1)).min(samples.max(0) as u64);
+        if (complete as usize) < keep {
+            return Err(invalid_data(
+                path,
+                format!("the cache holds {complete} complete samples, {keep} are needed"),
+            ));
+        }
+        let count = i32::try_from(keep)
+            .map_err(|_| invalid_input(path, "too many samples for a PC2 file".into()))?;
+        let mut cut = || -> io::Result<()> {
+            file.seek(SeekFrom::Start(NUM_SAMPLES_OFFSET))?;
+            file.write_all(&count.to_le_bytes())?;
+            file.sync_data()?;
+            file.set_len(PC2_HEADER_LEN + keep as u64 * sample_len)?;
+            file.sync_all()
+        };
+        cut().map_err(|e| with_path(path, e))?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            file,
+            num_points,
+            num_samples: keep,
+            start_frame: 0.0,
+            sample_rate: 1.0,
+        })
+    }
+
     /// Appends one sample and then updates the sample count in the header.
     ///
     /// The sample is written at the end of the counted samples, synced to disk, and only then

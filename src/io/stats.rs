@@ -156,6 +156,45 @@ impl StatsLog {
         Self::create(&dir.join(STATS_FILE_NAME))
     }
 
+    /// Continues the log at `path` after frame `last_frame` (`run --resume`): keeps its lines of
+    /// frames `0..=last_frame`, which must be there in order, drops the later ones and rewrites
+    /// the file. Fails, naming the file, when a line is not JSON or a frame is missing.
+    pub fn resume(path: &Path, last_frame: usize) -> Result<Self, IoError> {
+        let read_error = |message: String| IoError::Read {
+            path: path.to_path_buf(),
+            message,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| read_error(e.to_string()))?;
+        let mut lines = Vec::with_capacity(last_frame + 1);
+        for (i, line) in text.lines().filter(|l| !l.trim().is_empty()).enumerate() {
+            if lines.len() == last_frame + 1 {
+                break;
+            }
+            let frame = serde_json::from_str::<Value>(line)
+                .ok()
+                .and_then(|v| v.get("frame").and_then(Value::as_u64));
+            if frame != Some(i as u64) {
+                return Err(read_error(format!(
+                    "line {} is not the statistics of frame {i}",
+                    i + 1
+                )));
+            }
+            lines.push(line.to_string());
+        }
+        if lines.len() != last_frame + 1 {
+            return Err(read_error(format!(
+                "has the statistics of {} frames, the checkpoint is at frame {last_frame}",
+                lines.len()
+            )));
+        }
+        let log = Self {
+            path: path.to_path_buf(),
+            lines,
+        };
+        log.rewrite()?;
+        Ok(log)
+    }
+
     /// Appends the line for `stats` and rewrites the file.
     ///
     /// Refuses, writing nothing and keeping nothing, stats with a non-finite number

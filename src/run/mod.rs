@@ -1,19 +1,96 @@
-//! Runs a scene frame by frame and writes its outputs: the resolved `scene.toml`, one mesh per
-//! frame, the `animation.pc2` point cache and `stats.jsonl`. Every file is written atomically;
-//! nothing non-finite is ever written (a diverging run stops with an error naming the frame and
-//! the vertex). No printing here: progress goes to a callback.
+//! Runs a scene frame by frame and writes its outputs: the resolved `scene.toml` (with a
+//! `[provenance]` table), one mesh per frame, the `animation.pc2` point cache, `stats.jsonl` and
+//! `checkpoint.bin` ([`checkpoint`]), from which [`load_resume`] + [`RunOptions::resume`]
+//! continue a stopped run. Every file is written atomically; nothing non-finite is ever written
+//! (a diverging run stops with an error naming the frame and the vertex). No printing here:
+//! progress goes to a callback.
+
+pub mod checkpoint;
 
 use crate::contact::certify;
 use crate::error::{Error, Result};
 use crate::io::{write_atomic, FrameStats, FrameWriter, MeshFormat, StatsLog};
 use crate::math::{Real, Vec3};
 use crate::model::{Model, State};
-use crate::scene::{InitialCheck, LoadedScene};
+use crate::scene::{InitialCheck, LoadedScene, Scene};
 use crate::solver::{vertex_terms_at, Solver, StepReport, StepTimings};
+use checkpoint::Checkpoint;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 use std::time::Instant;
+
+/// The pericloth version (`Cargo.toml`).
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");
+/// The git commit the program was built from (`build.rs`; `unknown` without git).
+pub const GIT_COMMIT: &str = env!("PERICLOTH_GIT_COMMIT");
+
+/// How a run was made: recorded as the `[provenance]` table of its `scene.toml` and on every
+/// line of `stats.jsonl` ([`PROVENANCE_STATS_KEYS`]).
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct Provenance {
+    /// pericloth's version.
+    pub version: String,
+    /// The git commit it was built from.
+    pub commit: String,
+    /// `solver.method`.
+    pub method: String,
+    /// Worker threads of the pool the run uses.
+    pub threads: usize,
+    /// Where the simulation runs (`cpu`).
+    pub backend: String,
+}
+
+/// The provenance keys of every `stats.jsonl` line.
+pub const PROVENANCE_STATS_KEYS: [&str; 5] = [
+    "pericloth_version",
+    "git_commit",
+    "solver_method",
+    "threads",
+    "backend",
+];
+
+impl Provenance {
+    /// This program running `scene` on the current rayon pool.
+    pub fn current(scene: &Scene) -> Self {
+        Provenance {
+            version: VERSION.into(),
+            commit: GIT_COMMIT.into(),
+            method: scene.solver.method.name().into(),
+            threads: rayon::current_num_threads(),
+            backend: "cpu".into(),
+        }
+    }
+
+    /// `[provenance]` as TOML, to append to a resolved scene (which has no such key: loading
+    /// drops it, [`crate::scene::PROVENANCE_KEY`]).
+    pub fn toml_table(&self) -> String {
+        let mut outer = toml::Table::new();
+        outer.insert(
+            crate::scene::PROVENANCE_KEY.into(),
+            toml::Value::try_from(self).unwrap_or_else(|_| toml::Value::Table(Default::default())),
+        );
+        format!(
+            "\n# How this run was made (ignored when the scene is loaded)\n{}",
+            toml::to_string(&outer).unwrap_or_default()
+        )
+    }
+
+    /// Adds the [`PROVENANCE_STATS_KEYS`] to `stats.extra`.
+    pub fn write_into(&self, stats: &mut FrameStats) {
+        let values = [
+            Value::from(self.version.as_str()),
+            Value::from(self.commit.as_str()),
+            Value::from(self.method.as_str()),
+            Value::from(self.threads),
+            Value::from(self.backend.as_str()),
+        ];
+        for (key, value) in PROVENANCE_STATS_KEYS.iter().zip(values) {
+            stats.extra.insert((*key).into(), value);
+        }
+    }
+}
 
 /// Options of a run beyond the scene itself.
 #[derive(Clone, Debug, Default)]
@@ -28,6 +105,10 @@ pub struct RunOptions {
     /// all membranes, exact test) and `min_distance` (between non-adjacent primitives; `null`
     /// when there is no such pair) to each line of `stats.jsonl`.
     pub certify: bool,
+    /// Continue the run in `out_dir` from this checkpoint ([`load_resume`]) instead of
+    /// starting one: `frames` is then the total to reach (default: the checkpoint's), `format`
+    /// must be the run's (default), `certify` adds to the run's.
+    pub resume: Option<Arc<Checkpoint>>,
 }
 
 /// What a finished (or interrupted) run did.
@@ -45,6 +126,45 @@ pub struct RunSummary {
     pub out_dir: PathBuf,
     /// Warnings raised before the first step (e.g. allowed initial intersections).
     pub warnings: Vec<String>,
+    /// The checkpoint's frame when the run was resumed.
+    pub resumed_from: Option<usize>,
+}
+
+/// Opens the run in `dir` for resuming: its checkpoint ([`checkpoint::read`]) and its
+/// `scene.toml`, loaded with the scene's original base directory. Errors name the file and
+/// what is wrong: no or a damaged checkpoint, no `scene.toml`, a scene changed since the
+/// checkpoint was written (its hash differs).
+pub fn load_resume(dir: &Path) -> Result<(LoadedScene, Checkpoint)> {
+    let ck = checkpoint::read(dir)?;
+    let path = dir.join("scene.toml");
+    let text = std::fs::read_to_string(&path).map_err(|e| {
+        Error::Scene(format!(
+            "{}: cannot read the run's scene: {e}",
+            path.display()
+        ))
+    })?;
+    let value = toml::Value::Table(
+        text.parse::<toml::Table>()
+            .map_err(|e| Error::Scene(format!("{}: {e}", path.display())))?,
+    );
+    let source = path.display().to_string();
+    let loaded = crate::scene::resolve(value, &source, &[], ck.base_dir.clone())?;
+    check_scene_hash(&loaded, &ck, dir)?;
+    Ok((loaded, ck))
+}
+
+fn check_scene_hash(loaded: &LoadedScene, ck: &Checkpoint, dir: &Path) -> Result<()> {
+    let hash = checkpoint::scene_hash(&loaded.resolved);
+    if hash != ck.scene_hash {
+        return Err(Error::Scene(format!(
+            "{}: the scene is not the one {} was written for (scene hash {hash:016x}, the \
+             checkpoint's {:016x}): a run resumes only with the scene it started with",
+            loaded.label(),
+            dir.join(checkpoint::CHECKPOINT_FILE_NAME).display(),
+            ck.scene_hash
+        )));
+    }
+    Ok(())
 }
 
 /// Simulates `loaded`, writing into `options.out_dir`; `stop` is polled after every frame;
@@ -79,43 +199,137 @@ pub fn run_scene_with_warnings(
 ) -> Result<RunSummary> {
     let started = Instant::now();
     let scene = &loaded.scene;
-    let frames = options.frames.unwrap_or(scene.output.frames);
-    let format = options.format.unwrap_or(scene.output.format);
-    let built = loaded.build()?;
-    if let InitialCheck::Warning(w) = loaded.check_initial_intersections(&built)? {
-        warn(w);
-    }
-    let certify_triangles = options.certify.then(|| built.triangles.clone());
-    let (model, mut state) = (built.model, built.state);
     let dir = &options.out_dir;
-    std::fs::create_dir_all(dir).map_err(|e| output_error(dir, e))?;
-    write_atomic(&dir.join("scene.toml"), loaded.resolved.as_bytes())
-        .map_err(|e| output_error(&dir.join("scene.toml"), e))?;
-    let mut writer = FrameWriter::create(
-        dir,
-        format,
-        built.triangles,
-        model.vertex_count(),
-        scene.output.frame_rate,
-    )?;
-    let mut stats_log = StatsLog::create_in(dir)?;
-    let mut solver = Solver::new(&model, scene.solver_params(), &state);
-    let steps_per_frame = scene.steps_per_frame();
-
-    let mut first = frame_stats(&model, &state, 0, 0.0, 0, 0, 0.0);
-    StepTotals::default().write_into(&mut first);
-    if let Some(triangles) = &certify_triangles {
-        certify_into(&mut first, &state.positions, triangles);
+    let resume = options.resume.as_deref();
+    if let Some(ck) = resume {
+        check_scene_hash(loaded, ck, dir)?;
+        if let Some(f) = options.format.filter(|&f| f != ck.format) {
+            return Err(Error::Scene(format!(
+                "--format {f:?} differs from the run's {:?}: a resumed run keeps its format",
+                ck.format
+            )));
+        }
+        if ck.version != VERSION || ck.commit != GIT_COMMIT {
+            warn(format!(
+                "{} was written by pericloth {} (commit {}), this is {VERSION} (commit \
+                 {GIT_COMMIT}): the resumed frames may differ from an uninterrupted run",
+                dir.join(checkpoint::CHECKPOINT_FILE_NAME).display(),
+                ck.version,
+                ck.commit
+            ));
+        }
     }
-    writer.write_frame(0, &state.positions)?;
-    stats_log.push(&first)?;
-    progress(&first, frames);
+    let frames = options
+        .frames
+        .unwrap_or(resume.map_or(scene.output.frames, |ck| ck.target_frames));
+    let format = resume.map_or(options.format.unwrap_or(scene.output.format), |ck| {
+        ck.format
+    });
+    let certify = options.certify || resume.is_some_and(|ck| ck.certify);
+    let built = loaded.build()?;
+    if resume.is_none() {
+        if let InitialCheck::Warning(w) = loaded.check_initial_intersections(&built)? {
+            warn(w);
+        }
+    }
+    let certify_triangles = certify.then(|| built.triangles.clone());
+    let (model, mut state) = (built.model, built.state);
+    let mut solver = Solver::new(&model, scene.solver_params(), &state);
+    let provenance = Provenance::current(scene);
+    let steps_per_frame = scene.steps_per_frame();
+    let n = model.vertex_count();
+    let mut summary = RunSummary {
+        frames: 0,
+        interrupted: false,
+        wall_seconds: 0.0,
+        vertices: n,
+        out_dir: dir.clone(),
+        warnings: Vec::new(),
+        resumed_from: resume.map(|ck| ck.frame),
+    };
+    let checkpoint_of = |frame: usize, state: &State, solver: &Solver| Checkpoint {
+        scene_hash: checkpoint::scene_hash(&loaded.resolved),
+        frame,
+        target_frames: frames,
+        format,
+        certify,
+        base_dir: std::path::absolute(&loaded.base_dir).unwrap_or(loaded.base_dir.clone()),
+        version: VERSION.into(),
+        commit: GIT_COMMIT.into(),
+        time: state.time,
+        positions: state.positions.clone(),
+        velocities: state.velocities.clone(),
+        solver: solver.persistent_state(),
+    };
 
-    let mut interrupted = false;
-    let mut written = 0;
-    for frame in 1..=frames {
+    let (mut writer, mut stats_log, first_frame) = match resume {
+        Some(ck) => {
+            let ck_path = dir.join(checkpoint::CHECKPOINT_FILE_NAME);
+            let bad = |message: String| {
+                Error::Output(crate::io::IoError::Read {
+                    path: ck_path.clone(),
+                    message,
+                })
+            };
+            if ck.positions.len() != n {
+                return Err(bad(format!(
+                    "holds {} vertices, the scene has {n}",
+                    ck.positions.len()
+                )));
+            }
+            if frames < ck.frame {
+                return Err(Error::Scene(format!(
+                    "--frames {frames} is before the checkpoint's frame {}: nothing to resume",
+                    ck.frame
+                )));
+            }
+            solver
+                .restore_persistent_state(ck.solver.clone())
+                .map_err(bad)?;
+            state.positions.clone_from(&ck.positions);
+            state.velocities.clone_from(&ck.velocities);
+            state.time = ck.time;
+            summary.frames = ck.frame;
+            if frames == ck.frame {
+                summary.wall_seconds = started.elapsed().as_secs_f64();
+                return Ok(summary); // already there: nothing is touched
+            }
+            let writer = FrameWriter::resume(
+                dir,
+                format,
+                built.triangles,
+                n,
+                scene.output.frame_rate,
+                ck.frame,
+            )?;
+            let stats_log = StatsLog::resume(&dir.join(crate::io::STATS_FILE_NAME), ck.frame)?;
+            (writer, stats_log, ck.frame + 1)
+        }
+        None => {
+            std::fs::create_dir_all(dir).map_err(|e| output_error(dir, e))?;
+            let scene_text = format!("{}{}", loaded.resolved, provenance.toml_table());
+            write_atomic(&dir.join("scene.toml"), scene_text.as_bytes())
+                .map_err(|e| output_error(&dir.join("scene.toml"), e))?;
+            let mut writer =
+                FrameWriter::create(dir, format, built.triangles, n, scene.output.frame_rate)?;
+            let mut stats_log = StatsLog::create_in(dir)?;
+            let mut first = frame_stats(&model, &state, 0, 0.0, 0, 0, 0.0);
+            StepTotals::default().write_into(&mut first);
+            if let Some(triangles) = &certify_triangles {
+                certify_into(&mut first, &state.positions, triangles);
+            }
+            provenance.write_into(&mut first);
+            writer.write_frame(0, &state.positions)?;
+            stats_log.push(&first)?;
+            checkpoint::write(dir, &checkpoint_of(0, &state, &solver))?;
+            progress(&first, frames);
+            (writer, stats_log, 1)
+        }
+    };
+
+    for frame in first_frame..=frames {
         if stop.load(Ordering::Relaxed) {
-            interrupted = true;
+            summary.interrupted = true;
             break;
         }
         let frame_start = Instant::now();
@@ -142,6 +356,7 @@ pub fn run_scene_with_warnings(
         if let Some(triangles) = &certify_triangles {
             certify_into(&mut stats, &state.positions, triangles);
         }
+        provenance.write_into(&mut stats);
         if let Some((field, value)) = stats.first_non_finite() {
             return Err(Error::Diverged(format!(
                 "frame {frame}: {field} became {value}; nothing of this frame was written"
@@ -149,18 +364,14 @@ pub fn run_scene_with_warnings(
         }
         writer.write_frame(frame, &state.positions)?;
         stats_log.push(&stats)?;
-        written = frame;
+        // last: a checkpoint at frame k means every output of frame k is on disk
+        checkpoint::write(dir, &checkpoint_of(frame, &state, &solver))?;
+        summary.frames = frame;
         progress(&stats, frames);
     }
     writer.finish()?;
-    Ok(RunSummary {
-        frames: written,
-        interrupted,
-        wall_seconds: started.elapsed().as_secs_f64(),
-        vertices: model.vertex_count(),
-        out_dir: dir.clone(),
-        warnings: Vec::new(),
-    })
+    summary.wall_seconds = started.elapsed().as_secs_f64();
+    Ok(summary)
 }
 
 /// The keys every line of `stats.jsonl` has beyond [`FrameStats`]'s fixed fields.

@@ -3,6 +3,7 @@
 
 pub mod builtin;
 pub mod overrides;
+pub mod resources;
 mod spec;
 
 pub use spec::{
@@ -17,6 +18,10 @@ use crate::mesh::{self, generators, TriMesh};
 use crate::model::{Model, ModelBuilder, State};
 use std::path::{Path, PathBuf};
 use toml::Value;
+
+/// The table of a resolved `scene.toml` that records how the run was made (pericloth
+/// version, git commit, solver method, threads, backend); ignored when the scene is loaded.
+pub const PROVENANCE_KEY: &str = "provenance";
 
 /// The quality presets every built-in scene defines.
 pub const QUALITIES: [&str; 3] = ["ci", "default", "paper"];
@@ -82,6 +87,10 @@ pub fn resolve(
         .find(|(k, _)| k == "quality")
         .and_then(|(_, v)| v.as_str().map(str::to_string));
     let presets = value.as_table_mut().and_then(|t| t.remove("presets"));
+    // a run's record of how it was made, not part of the scene
+    if let Some(t) = value.as_table_mut() {
+        t.remove(PROVENANCE_KEY);
+    }
     // A resolved scene has no presets left: its `quality` only records what was applied.
     let quality = match (&requested, &presets) {
         (Some(q), _) => Some(q.clone()),
@@ -249,9 +258,11 @@ pub enum InitialCheck {
 }
 
 impl LoadedScene {
-    /// Builds the model and the initial state.
+    /// Builds the model and the initial state, after checking that the scene fits in memory
+    /// ([`resources::check`]: nothing is allocated for a scene that would not).
     pub fn build(&self) -> Result<BuiltScene> {
         let scene = &self.scene;
+        resources::check(scene, &self.base_dir, &self.label())?;
         let mut builder = ModelBuilder::new();
         builder.gravity(Vec3::new(0.0, -9.8 * scene.gravity_scale, 0.0));
         let mut velocities = Vec::new();

@@ -28,6 +28,7 @@ pub mod kernels;
 mod local;
 pub mod method;
 mod newton;
+mod persistent;
 pub mod self_contact;
 
 use crate::contact::ContactParams;
@@ -37,6 +38,7 @@ use crate::model::{Model, State};
 use kernels::{NeighborTerms, VertexTerms};
 pub use method::SolverMethod;
 use method::{copy_into, Acceleration, CHECK_INTERVAL};
+pub use persistent::PersistentState;
 use rayon::prelude::*;
 use self_contact::SelfContact;
 use serde::{Deserialize, Serialize};

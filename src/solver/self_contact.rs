@@ -74,6 +74,32 @@ pub struct SelfContact {
     pub active_pairs: usize,
 }
 
+/// What [`SelfContact`] carries from one step to the next (a checkpoint's share of it): the
+/// broad phase (query boxes, their mean, the candidate pairs with their weights), the certified
+/// configuration `safe` and the distance bounds. The rest of [`SelfContact`] is rebuilt within
+/// every step or derived from the model and the settings.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SelfContactState {
+    /// Per-vertex query boxes of the candidate list.
+    pub boxes: Vec<Aabb>,
+    /// The mean position the boxes are relative to.
+    pub query_mean: Vec3,
+    /// The candidate pairs.
+    pub pairs: Vec<ContactPair>,
+    /// The last certified configuration.
+    pub safe: Vec<Vec3>,
+    /// Per pair: its distance when last measured, and its vertices' summed drift then.
+    pub clearance: Vec<Real>,
+    /// See `clearance`.
+    pub drift_at_clearance: Vec<Real>,
+    /// Per vertex: the path length `safe` has moved.
+    pub drift: Vec<Real>,
+    /// `G` and the largest path length since it was measured (module docs).
+    pub global_slack: Real,
+    /// See `global_slack`.
+    pub drift_since_slack: Real,
+}
+
 /// The acceleration of [`ContactParams::stiffness`]'s unit [m/s²].
 const STANDARD_GRAVITY: Real = 9.81;
 
@@ -175,6 +201,67 @@ impl SelfContact {
     /// The candidate pairs of the current broad phase.
     pub fn candidates(&self) -> &[ContactPair] {
         &self.pairs
+    }
+
+    /// The state the next step starts from ([`SelfContactState`]).
+    pub fn persistent_state(&self) -> SelfContactState {
+        SelfContactState {
+            boxes: self.boxes.clone(),
+            query_mean: self.query_mean,
+            pairs: self.pairs.clone(),
+            safe: self.safe.clone(),
+            clearance: self.clearance.clone(),
+            drift_at_clearance: self.drift_at_clearance.clone(),
+            drift: self.drift.clone(),
+            global_slack: self.global_slack,
+            drift_since_slack: self.drift_since_slack,
+        }
+    }
+
+    /// Continues from a saved [`SelfContactState`] of the same model; refuses (keeping the
+    /// current state) one whose sizes or vertex indices do not fit it.
+    pub fn restore_persistent_state(&mut self, s: SelfContactState) -> Result<(), String> {
+        let n = self.safe.len();
+        for (name, len) in [
+            ("query boxes", s.boxes.len()),
+            ("certified positions", s.safe.len()),
+            ("drift", s.drift.len()),
+        ] {
+            if len != n {
+                return Err(format!(
+                    "self-contact {name} for {len} vertices, the model has {n}"
+                ));
+            }
+        }
+        if s.clearance.len() != s.pairs.len() || s.drift_at_clearance.len() != s.pairs.len() {
+            return Err(format!(
+                "self-contact distance bounds for {} and {} pairs, the candidate list has {}",
+                s.clearance.len(),
+                s.drift_at_clearance.len(),
+                s.pairs.len()
+            ));
+        }
+        if let Some((i, p)) = s
+            .pairs
+            .iter()
+            .enumerate()
+            .find(|(_, p)| p.vertices.iter().any(|&v| v as usize >= n))
+        {
+            return Err(format!(
+                "self-contact pair {i} has vertices {:?}, the model has {n}",
+                p.vertices
+            ));
+        }
+        self.boxes = s.boxes;
+        self.query_mean = s.query_mean;
+        self.pairs = s.pairs;
+        self.safe = s.safe;
+        self.clearance = s.clearance;
+        self.drift_at_clearance = s.drift_at_clearance;
+        self.drift = s.drift;
+        self.global_slack = s.global_slack;
+        self.drift_since_slack = s.drift_since_slack;
+        Ok(())
     }
 
     /// Starts a step from the intersection-free `start`. The candidate list is kept when the

@@ -3,7 +3,7 @@
 use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use pericloth::io::MeshFormat;
-use pericloth::run::{run_scene_with_warnings, RunOptions};
+use pericloth::run::{self as run_module, run_scene_with_warnings, RunOptions};
 use pericloth::scene::{self, builtin};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -31,11 +31,18 @@ enum Command {
     ///
     /// Writes into DIR: scene.toml (the resolved scene, re-runnable as is), frame_NNNNN.ply (or
     /// .obj) per frame, animation.pc2 (Blender's Mesh Cache modifier reads it; apply it to
-    /// frame_00000), and stats.jsonl (one JSON object per frame). Ctrl-C finishes the current
-    /// frame and leaves valid outputs.
+    /// frame_00000), stats.jsonl (one JSON object per frame) and checkpoint.bin (what
+    /// `--resume DIR` continues from). Ctrl-C finishes the current frame and leaves valid
+    /// outputs.
     Run {
         /// A built-in scene name (see `pericloth scenes`) or the path of a scene TOML file.
-        scene: String,
+        #[arg(required_unless_present = "resume")]
+        scene: Option<String>,
+        /// Continue the stopped run in DIR from its last written frame (DIR/checkpoint.bin,
+        /// DIR/scene.toml) up to --frames (default: the frame count it was started with);
+        /// later stats lines and point cache samples are dropped first.
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "out", "set"])]
+        resume: Option<PathBuf>,
         /// Output directory (default: out/<scene name>).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
@@ -166,6 +173,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::Run {
             scene,
+            resume,
             out,
             frames,
             threads,
@@ -175,7 +183,8 @@ fn main() -> ExitCode {
             preview,
             certify,
         } => run(
-            &scene,
+            scene.as_deref(),
+            resume,
             out,
             frames,
             threads,
@@ -246,8 +255,10 @@ struct RunFlags {
     certify: bool,
 }
 
+#[allow(clippy::too_many_arguments)]
 fn run(
-    scene_name: &str,
+    scene_name: Option<&str>,
+    resume: Option<PathBuf>,
     out: Option<PathBuf>,
     frames: Option<usize>,
     threads: Option<usize>,
@@ -269,8 +280,18 @@ fn run(
             .build_global()
             .map_err(|e| format!("cannot start {n} threads: {e}"))?;
     }
-    let loaded = scene::load(scene_name, set).map_err(|e| e.to_string())?;
-    let out_dir = out.unwrap_or_else(|| PathBuf::from("out").join(&loaded.scene.name));
+    let (loaded, checkpoint) = match (&resume, scene_name) {
+        (Some(dir), _) => {
+            let (loaded, ck) = run_module::load_resume(dir).map_err(|e| e.to_string())?;
+            (loaded, Some(Arc::new(ck)))
+        }
+        (None, Some(name)) => (scene::load(name, set).map_err(|e| e.to_string())?, None),
+        (None, None) => return Err("give a scene, or --resume DIR".into()),
+    };
+    let out_dir = match &resume {
+        Some(dir) => dir.clone(),
+        None => out.unwrap_or_else(|| PathBuf::from("out").join(&loaded.scene.name)),
+    };
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
@@ -280,7 +301,11 @@ fn run(
             }
         });
     }
-    let total = frames.unwrap_or(loaded.scene.output.frames);
+    let total = frames.unwrap_or(
+        checkpoint
+            .as_ref()
+            .map_or(loaded.scene.output.frames, |ck| ck.target_frames),
+    );
     let bar = if quiet {
         ProgressBar::hidden()
     } else {
@@ -296,13 +321,20 @@ fn run(
         Some(every) => Some(render::previewer(&loaded, &out_dir, every)?),
         None => None,
     };
-    let frame_ext = format.unwrap_or(loaded.scene.output.format).extension();
+    let frame_ext = checkpoint
+        .as_ref()
+        .map_or(format.unwrap_or(loaded.scene.output.format), |ck| ck.format)
+        .extension();
+    if let Some(ck) = &checkpoint {
+        bar.set_position(ck.frame as u64);
+    }
     let started = std::time::Instant::now();
     let options = RunOptions {
         out_dir: out_dir.clone(),
         frames,
         format,
         certify,
+        resume: checkpoint,
     };
     let warn_bar = bar.clone();
     let mut warn = move |w: String| warn_bar.suspend(|| eprintln!("warning: {w}"));
@@ -340,10 +372,14 @@ fn run(
         }
     }
     println!(
-        "{}: {} vertices, {} frames in {:.1} s{} -> {}",
+        "{}: {} vertices, {} frames{} in {:.1} s{} -> {}",
         loaded.scene.name,
         summary.vertices,
         summary.frames,
+        summary
+            .resumed_from
+            .map(|k| format!(" (resumed after frame {k})"))
+            .unwrap_or_default(),
         summary.wall_seconds,
         if summary.interrupted {
             " (interrupted)"

@@ -1,0 +1,57 @@
+//! What a [`Solver`] carries from one step to the next, for checkpoints (`run --resume`).
+//!
+//! Everything else in the solver is either rebuilt at the start of every step (the predictor,
+//! the iterate, pass A–C buffers, obstacle contacts, the per-step state of the accelerations:
+//! Chebyshev's ω and sequence, checkpoints, Anderson's history) or fixed at construction (the
+//! settings, the t = 0 positions the handles move). So a solver made with [`Solver::new`] from
+//! the same model, settings and initial state, given this state and the [`State`] of the
+//! step's start, takes the same step bit for bit.
+//!
+//! [`State`]: crate::model::State
+
+use super::self_contact::SelfContactState;
+use super::Solver;
+use crate::math::Real;
+
+/// The solver's state across steps (module docs).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct PersistentState {
+    /// Wang & Yang's step length α of the descent methods (kept across steps; 0: not set yet).
+    pub descent_step: Real,
+    /// Chebyshev's ρ as it stands (today reset to `solver.chebyshev_rho` at every step start;
+    /// kept so that a checkpoint stays complete if it is ever carried over).
+    pub chebyshev_rho: Real,
+    /// Self-contact's broad phase, certified configuration and distance bounds (None when
+    /// self-contact is off).
+    pub self_contact: Option<SelfContactState>,
+}
+
+impl Solver {
+    /// The state the next step needs beyond the [`State`](crate::model::State) (module docs).
+    pub fn persistent_state(&self) -> PersistentState {
+        PersistentState {
+            descent_step: self.acceleration.alpha,
+            chebyshev_rho: self.acceleration.rho,
+            self_contact: self.self_contact.as_ref().map(|c| c.persistent_state()),
+        }
+    }
+
+    /// Continues from a saved [`PersistentState`] of a solver of the same model and settings.
+    /// Refuses, changing nothing, one that does not fit (self-contact on in one and off in the
+    /// other, other sizes).
+    pub fn restore_persistent_state(&mut self, state: PersistentState) -> Result<(), String> {
+        match (self.self_contact.as_mut(), state.self_contact) {
+            (Some(contact), Some(saved)) => contact.restore_persistent_state(saved)?,
+            (None, None) => {}
+            (Some(_), None) => {
+                return Err("self-contact is on, but the saved state has none".into())
+            }
+            (None, Some(_)) => {
+                return Err("self-contact is off, but the saved state has some".into())
+            }
+        }
+        self.acceleration.alpha = state.descent_step;
+        self.acceleration.rho = state.chebyshev_rho;
+        Ok(())
+    }
+}
