@@ -67,6 +67,7 @@ pub fn hanging_cloth(vertices: usize, settle_steps: usize) -> (Model, State, Sol
     let solver_params = SolverParams {
         time_step: 1e-3,
         max_iterations: 10,
+        force_tolerance: 0.0,
         tolerance: 0.0,
         ..Default::default()
     };

@@ -107,6 +107,7 @@ fn relax(s: &Strip, h: Real, rel_tol: Real, max_steps: usize) -> Relaxed {
     let params = SolverParams {
         time_step: h,
         max_iterations: 300,
+        force_tolerance: 0.0,
         tolerance: 1e-9,
         jacobi_sweeps: 1,
         step_length: true,

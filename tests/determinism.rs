@@ -108,6 +108,7 @@ fn hanging_jittered_cloth_is_bit_identical_on_1_and_2_threads() {
     let params = SolverParams {
         time_step: 1e-3,
         max_iterations: 30,
+        force_tolerance: 0.0,
         tolerance: 1e-7,
         ..Default::default()
     };
@@ -157,6 +158,7 @@ fn cloth_on_a_sphere_is_bit_identical_on_1_and_2_threads() {
     let params = SolverParams {
         time_step: 2e-3,
         max_iterations: 20,
+        force_tolerance: 0.0,
         tolerance: 1e-7,
         ..Default::default()
     };

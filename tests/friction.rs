@@ -44,6 +44,7 @@ fn slide(theta_deg: Real, mu: Real, duration: Real) -> Real {
     let params = SolverParams {
         time_step: 2e-3,
         max_iterations: 20,
+        force_tolerance: 0.0,
         tolerance: 1e-9,
         ..Default::default()
     };

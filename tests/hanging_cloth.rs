@@ -77,6 +77,7 @@ fn trace(
         time_step: h,
         max_iterations: iterations,
         // stop before the iterates reach the rounding floor, where G is flat up to noise
+        force_tolerance: 0.0,
         tolerance: 1e-9,
         jacobi_sweeps: 1,
         step_length,
@@ -367,6 +368,7 @@ fn relax(model: &Model, state: &mut State, h: Real, max_steps: usize) -> Relaxed
     let params = SolverParams {
         time_step: h,
         max_iterations: 300,
+        force_tolerance: 0.0,
         tolerance: 1e-10,
         jacobi_sweeps: 1,
         step_length: true,

@@ -13,6 +13,7 @@ fn setup(s0: Real) -> (Model, State, SolverParams) {
     let params = SolverParams {
         time_step: 1e-3,
         max_iterations: 60,
+        force_tolerance: 0.0,
         tolerance: 0.0,
         ..Default::default()
     };

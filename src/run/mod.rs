@@ -339,7 +339,7 @@ pub fn run_scene_with_warnings(
             let report = solver
                 .step(&model, &mut state)
                 .map_err(|e| Error::Diverged(format!("frame {frame}: {e}")))?;
-            totals.add(&report);
+            totals.add(&report, solver.params.force_tolerance);
             residual = report.residual;
         }
         let wall_ms = frame_start.elapsed().as_secs_f64() * 1e3;
@@ -375,7 +375,11 @@ pub fn run_scene_with_warnings(
 }
 
 /// The keys every line of `stats.jsonl` has beyond [`FrameStats`]'s fixed fields.
-pub const STEP_STATS_KEYS: [&str; 7] = [
+pub const STEP_STATS_KEYS: [&str; 11] = [
+    "force_residual",
+    "force_residual_mean",
+    "steps_at_cap",
+    "steps_unsolved",
     "obstacle_contacts",
     "contact_pairs",
     "clamped_vertices",
@@ -393,6 +397,16 @@ pub const CERTIFY_KEYS: [&str; 2] = ["intersections", "min_distance"];
 pub struct StepTotals {
     /// Global iterations, summed.
     pub iterations: usize,
+    /// The largest relative force residual of the frame's steps (`solver::residual`).
+    pub force_residual: Real,
+    /// The mean over the frame's steps of each step's mean relative force residual.
+    pub force_residual_mean: Real,
+    /// Steps whose iterations stopped at `solver.max_iterations`.
+    pub steps_at_cap: usize,
+    /// Steps whose result is above `solver.force_tolerance`.
+    pub steps_unsolved: usize,
+    /// Steps added.
+    pub steps: usize,
     /// Obstacle contacts at the end of the frame's last step.
     pub obstacle_contacts: usize,
     /// Self-contact pairs: the largest `StepReport::contact_pairs` of the frame's steps.
@@ -404,9 +418,14 @@ pub struct StepTotals {
 }
 
 impl StepTotals {
-    /// Adds one step's report.
-    pub fn add(&mut self, report: &StepReport) {
+    /// Adds one step's report, solved when its force residual is within `force_tolerance`.
+    pub fn add(&mut self, report: &StepReport, force_tolerance: Real) {
         self.iterations += report.iterations;
+        self.force_residual = self.force_residual.max(report.force_residual);
+        self.force_residual_mean += report.mean_force_residual;
+        self.steps_at_cap += report.at_cap as usize;
+        self.steps_unsolved += (report.force_residual > force_tolerance) as usize;
+        self.steps += 1;
         self.obstacle_contacts = report.obstacle_contacts;
         self.contact_pairs = self.contact_pairs.max(report.contact_pairs);
         self.clamped_vertices += report.clamped_vertices;
@@ -417,6 +436,10 @@ impl StepTotals {
     pub fn write_into(&self, stats: &mut FrameStats) {
         let t = &self.timings;
         let values = [
+            Value::from(self.force_residual),
+            Value::from(self.force_residual_mean / self.steps.max(1) as Real),
+            Value::from(self.steps_at_cap),
+            Value::from(self.steps_unsolved),
             Value::from(self.obstacle_contacts),
             Value::from(self.contact_pairs),
             Value::from(self.clamped_vertices),

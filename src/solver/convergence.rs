@@ -168,6 +168,7 @@ pub fn compare_methods(
         let params = SolverParams {
             method,
             chebyshev_rho: rho,
+            force_tolerance: 0.0,
             tolerance: 0.0,
             ..params
         };

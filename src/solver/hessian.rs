@@ -178,7 +178,8 @@ pub fn product_terms(
         Vec3::ZERO
     };
     let c = neighbors[i].residual_block;
-    let self_gradient = -(dg * model.bond_sum[i]) - c * dv_sum + fan_difference.cross(normal_gradient);
+    let self_gradient =
+        -(dg * model.bond_sum[i]) - c * dv_sum + fan_difference.cross(normal_gradient);
     NeighborTerms {
         bond_matrix: -dg,
         residual_block: c,
@@ -189,6 +190,147 @@ pub fn product_terms(
 
 /// Pass B of the Hessian product: `(∇²E v)_j` gathered over j's 1-ring from [`product_terms`].
 #[inline]
-pub fn product_gather(model: &Model, y: &[Vec3], terms: &[NeighborTerms], v: &[Vec3], j: usize) -> Vec3 {
+pub fn product_gather(
+    model: &Model,
+    y: &[Vec3],
+    terms: &[NeighborTerms],
+    v: &[Vec3],
+    j: usize,
+) -> Vec3 {
     gather_bonds(model, y, v, j, &|i| &terms[i])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bench::hanging_cloth_model;
+    use crate::solver::kernels::newton_terms;
+    use crate::solver::{elastic_gradient, vertex_terms_at};
+
+    /// The Hessian product `∇²E v` of the module docs at `y`.
+    fn product(model: &Model, y: &[Vec3], v: &[Vec3]) -> Vec<Vec3> {
+        let n = y.len();
+        let mut hessian = vec![VertexHessian::default(); n];
+        let terms: Vec<NeighborTerms> = (0..n)
+            .map(|i| newton_terms(model, y, i, &mut hessian[i]).0)
+            .collect();
+        let product: Vec<NeighborTerms> = (0..n)
+            .map(|i| product_terms(model, y, &hessian, &terms, v, i))
+            .collect();
+        (0..n)
+            .map(|j| product_gather(model, y, &product, v, j))
+            .collect()
+    }
+
+    fn dot(a: &[Vec3], b: &[Vec3]) -> Real {
+        a.iter().zip(b).map(|(p, q)| p.dot(*q)).sum()
+    }
+
+    /// Deterministic pseudo-random displacements in [−1, 1]³.
+    fn displacement(n: usize, seed: u64) -> Vec<Vec3> {
+        let mut s = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let mut next = || {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((s >> 11) as Real / (1u64 << 53) as Real) * 2.0 - 1.0
+        };
+        (0..n).map(|_| Vec3::new(next(), next(), next())).collect()
+    }
+
+    /// A 7 × 7 cloth without bending or hourglass control, turned and moved rigidly.
+    fn rigidly_moved_rest() -> (Model, Vec<Vec3>) {
+        let (mut model, _) = hanging_cloth_model(7, 500.0, 1.0, 0.2);
+        model.bending_coefficient.fill(0.0);
+        model.stabilization_coefficient.fill(0.0);
+        let r = Mat3::from_axis_angle(Vec3::new(1.0, 2.0, 3.0).normalize(), 0.7);
+        let y = model
+            .rest_positions
+            .iter()
+            .map(|p| r * *p + Vec3::new(0.3, -0.1, 0.2))
+            .collect();
+        (model, y)
+    }
+
+    #[test]
+    fn equals_the_exact_hessian_at_a_stress_free_state() {
+        let (model, y) = rigidly_moved_rest();
+        let v = displacement(y.len(), 3);
+        let hv = product(&model, &y, &v);
+        let eps = 1e-6;
+        let plus: Vec<Vec3> = y.iter().zip(&v).map(|(p, d)| *p + *d * eps).collect();
+        let minus: Vec<Vec3> = y.iter().zip(&v).map(|(p, d)| *p - *d * eps).collect();
+        let (gp, gm) = (
+            elastic_gradient(&model, &plus),
+            elastic_gradient(&model, &minus),
+        );
+        let fd: Vec<Vec3> = gp
+            .iter()
+            .zip(&gm)
+            .map(|(a, b)| (*a - *b) / (2.0 * eps))
+            .collect();
+        let scale = fd.iter().map(|f| f.length()).fold(0.0, Real::max);
+        assert!(scale > 0.0);
+        for (j, (a, b)) in hv.iter().zip(&fd).enumerate() {
+            assert!(
+                (*a - *b).length() <= 1e-5 * scale,
+                "vertex {j}: {a} vs finite differences {b} (scale {scale:e})"
+            );
+        }
+    }
+
+    #[test]
+    fn is_symmetric_and_positive_semidefinite_when_stretched_and_folded() {
+        let (model, _) = hanging_cloth_model(7, 500.0, 1.0, 0.2);
+        // stretched along x, squashed along y, and bent out of plane
+        let y: Vec<Vec3> = model
+            .rest_positions
+            .iter()
+            .map(|p| {
+                Vec3::new(
+                    1.3 * p.x,
+                    0.6 * p.y,
+                    0.2 * (3.0 * p.x).sin() + 0.1 * p.y * p.y,
+                )
+            })
+            .collect();
+        assert!(vertex_terms_at(&model, &y)
+            .iter()
+            .any(|t| t.max_stretch > 1.2));
+        for seed in 0..4 {
+            let (u, v) = (
+                displacement(y.len(), 2 * seed),
+                displacement(y.len(), 2 * seed + 1),
+            );
+            let (hu, hv) = (product(&model, &y, &u), product(&model, &y, &v));
+            let (uhv, vhu) = (dot(&u, &hv), dot(&v, &hu));
+            assert!(
+                (uhv - vhu).abs() <= 1e-10 * (uhv.abs() + vhu.abs()),
+                "uᵀHv = {uhv:e}, vᵀHu = {vhu:e}"
+            );
+            assert!(dot(&v, &hv) >= 0.0 && dot(&u, &hu) >= 0.0);
+        }
+    }
+
+    #[test]
+    fn psd_projection_clamps_negative_eigenvalues_only() {
+        let a = Sym3 {
+            xx: 2.0,
+            yy: -1.0,
+            zz: 0.5,
+            xy: 0.3,
+            xz: -0.2,
+            yz: 0.7,
+        };
+        let p = project_psd(a);
+        let svd = svd3(&p.to_mat3());
+        assert!(svd.sigma.z >= -1e-12, "{:?}", svd.sigma);
+        // a PSD matrix is its own projection
+        let q = project_psd(p);
+        for (x, y) in [(p.xx, q.xx), (p.yy, q.yy), (p.xy, q.xy), (p.yz, q.yz)] {
+            assert!((x - y).abs() < 1e-12);
+        }
+    }
 }

@@ -36,10 +36,10 @@
 //! `q_j = F⁻¹ e_j`, `S = Σ e eᵀ` and `M̃ = Σ e ξᵀ` (`e = y_j − y_i`): one loop over the bonds
 //! accumulates `M̃`, `S` and `Σ e`.
 
+pub use super::hessian::VertexHessian;
 use crate::material::Material;
 use crate::math::{outer, svd::svd3, Mat3, Real, Sym3, Vec3};
 use crate::model::{Model, NO_VERTEX};
-pub use super::hessian::VertexHessian;
 
 /// What the gather of a neighbour j reads of vertex i (per bond j → i it adds
 /// `E_i ξ_ji + C_i (y_j − y_i) + (y_k₊ − y_k₋) × ∂W_i/∂N_i` to `∂E/∂y_j`, module docs), plus

@@ -732,6 +732,14 @@ impl Solver {
             .reduce(|| 0.0, max_or_nan)
     }
 
+    /// The force residual ([`residual`]) of the step from `state` at the predictor `ỹ`
+    /// (projected out of the obstacles): largest and mean relative value. For tests and
+    /// diagnostics; the solver's state is that of a step begun and not advanced.
+    pub fn predictor_force_residual(&mut self, model: &Model, state: &State) -> (Real, Real) {
+        self.begin_step(model, state);
+        self.measure_force_residual(model)
+    }
+
     /// The force residual of the current iterate ([`residual`]): largest and mean relative value
     /// over the free vertices, with the obstacle reactions of the last projection and the
     /// self-contact barrier's push.

@@ -235,13 +235,17 @@ impl Solver {
         for _ in 0..MAX_CG {
             self.apply_newton_system(s, model, h2);
             let curvature = dot(&s.p, &s.hp);
-            if !(curvature > 0.0) {
+            if curvature.is_nan() || curvature <= 0.0 {
                 break;
             }
             s.cg_iterations += 1;
             let a = rz / curvature;
             let NewtonScratch {
-                x, cg_residual, p, hp, ..
+                x,
+                cg_residual,
+                p,
+                hp,
+                ..
             } = s;
             x.par_iter_mut()
                 .zip(cg_residual.par_iter_mut())
@@ -277,9 +281,13 @@ impl Solver {
         // Armijo backtracking along the path projected out of the obstacles
         let g0 = potential(model, predicted, &self.iterate, &s.energy, h2);
         let slope = dot(&s.gradient, &s.x); // −∇G·x > 0
-        if !(slope > 0.0) {
+        if slope.is_nan() || slope <= 0.0 {
             return 0.0;
         }
+        // near the solution the decrease the step promises is below the rounding of G (whose
+        // energy terms cancel near rest: ~1e-11 of G seen): the energy cannot judge the step,
+        // so the full step is taken
+        let blind = slope <= 1e-9 * g0.abs();
         let mut t = 1.0;
         for _ in 0..MAX_BACKTRACKS {
             s.trial
@@ -304,7 +312,7 @@ impl Solver {
                 &mut s.trial_energy,
             );
             let g = potential(model, predicted, &s.trial, &s.trial_energy, h2);
-            if g <= g0 - ARMIJO * t * slope {
+            if blind || g <= g0 - ARMIJO * t * slope {
                 let moved = max_change(&self.iterate, &s.trial);
                 self.iterate.copy_from_slice(&s.trial);
                 std::mem::swap(&mut self.contacts, &mut s.trial_contacts);
@@ -333,20 +341,18 @@ impl Solver {
                 }
             });
         let (product, constrained) = (&s.product, &s.constrained);
-        s.hp.par_chunks_mut(CHUNK)
-            .enumerate()
-            .for_each(|(c, out)| {
-                for (k, hp) in out.iter_mut().enumerate() {
-                    let j = c * CHUNK + k;
-                    if model.kinematic[j] {
-                        *hp = Vec3::ZERO;
-                        continue;
-                    }
-                    let v = p[j] * model.masses[j] + product_gather(model, y, product, p, j) * h2;
-                    let nrm = constrained[j];
-                    *hp = v - nrm * nrm.dot(v);
+        s.hp.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
+            for (k, hp) in out.iter_mut().enumerate() {
+                let j = c * CHUNK + k;
+                if model.kinematic[j] {
+                    *hp = Vec3::ZERO;
+                    continue;
                 }
-            });
+                let v = p[j] * model.masses[j] + product_gather(model, y, product, p, j) * h2;
+                let nrm = constrained[j];
+                *hp = v - nrm * nrm.dot(v);
+            }
+        });
     }
 }
 

@@ -41,7 +41,13 @@ pub fn constrained_residual(model: &Model, contact: &ObstacleContact, r: Vec3) -
 
 /// The relative force residual of vertex `j` (module docs) from its `r_j`.
 #[inline]
-pub fn relative_residual(model: &Model, contact: &ObstacleContact, r: Vec3, h2: Real, j: usize) -> Real {
+pub fn relative_residual(
+    model: &Model,
+    contact: &ObstacleContact,
+    r: Vec3,
+    h2: Real,
+    j: usize,
+) -> Real {
     if model.kinematic[j] {
         return 0.0;
     }

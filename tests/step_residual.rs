@@ -1,0 +1,98 @@
+//! The force residual of a step (`solver::residual`, issue #10): per vertex
+//! `|m (y − ỹ)/h² + ∇E|` with the contact terms, relative to the weight at 9.81 m/s². It is
+//! tiny where the step is solved tightly and large at the predictor; `force_tolerance` stops the
+//! iterations and `stats.jsonl` records it.
+
+use pericloth::bench::hanging_cloth_model;
+use pericloth::model::State;
+use pericloth::solver::{Solver, SolverMethod, SolverParams};
+
+#[test]
+fn residual_is_tiny_at_a_tightly_solved_step_and_large_at_the_predictor() {
+    let (model, _) = hanging_cloth_model(9, 500.0, 20.0, 0.0);
+    let tolerance = 1e-2;
+    let params = SolverParams {
+        time_step: 1e-3,
+        max_iterations: 200,
+        force_tolerance: tolerance / 1e4,
+        method: SolverMethod::NewtonPcg,
+        ..Default::default()
+    };
+    let mut state = State::at_rest(&model);
+    let mut solver = Solver::new(&model, params, &state);
+    for step in 0..5 {
+        let report = solver.step(&model, &mut state).expect("step");
+        assert!(!report.at_cap, "step {step} at the cap");
+        assert!(
+            report.force_residual < tolerance / 1000.0,
+            "step {step}: residual {:e}",
+            report.force_residual
+        );
+        assert!(report.mean_force_residual <= report.force_residual);
+    }
+    let (worst, mean) = solver.predictor_force_residual(&model, &state);
+    assert!(worst > 100.0 * tolerance, "predictor residual {worst:e}");
+    assert!(mean > 0.0 && mean <= worst);
+}
+
+#[test]
+fn force_tolerance_stops_the_paper_iteration_and_the_cap_is_reported() {
+    let (model, _) = hanging_cloth_model(9, 500.0, 20.0, 0.0);
+    let run = |force_tolerance, max_iterations| {
+        let params = SolverParams {
+            time_step: 1e-3,
+            max_iterations,
+            force_tolerance,
+            method: SolverMethod::Ppd,
+            ..Default::default()
+        };
+        let mut state = State::at_rest(&model);
+        let mut solver = Solver::new(&model, params, &state);
+        (0..5)
+            .map(|_| solver.step(&model, &mut state).expect("step"))
+            .collect::<Vec<_>>()
+    };
+    // loose: every step stops before the cap, solved
+    for r in run(1e-1, 500) {
+        assert!(!r.at_cap && r.iterations < 500);
+        assert!(r.force_residual <= 1e-1, "{:e}", r.force_residual);
+    }
+    // two iterations cannot solve a step of this stiff cloth: at the cap, and above tolerance
+    let capped = run(1e-6, 2);
+    assert!(capped.iter().all(|r| r.at_cap && r.iterations == 2));
+    assert!(capped.iter().any(|r| r.force_residual > 1e-6));
+}
+
+#[test]
+fn newton_pcg_solves_a_stiff_hanging_cloth_in_few_iterations() {
+    let (model, _) = hanging_cloth_model(17, 5000.0, 1.0, 0.1);
+    let per_method = |method| {
+        let params = SolverParams {
+            time_step: 1e-3,
+            max_iterations: 400,
+            force_tolerance: 1e-3,
+            method,
+            ..Default::default()
+        };
+        let mut state = State::at_rest(&model);
+        let mut solver = Solver::new(&model, params, &state);
+        let mut iterations = 0;
+        for _ in 0..10 {
+            let r = solver.step(&model, &mut state).expect("step");
+            if method == SolverMethod::NewtonPcg {
+                assert!(!r.at_cap, "{method}: a step at the cap");
+                assert!(r.force_residual <= 1e-3, "{:e}", r.force_residual);
+            }
+            iterations += r.iterations;
+        }
+        iterations
+    };
+    let (newton, ppd) = (
+        per_method(SolverMethod::NewtonPcg),
+        per_method(SolverMethod::Ppd),
+    );
+    assert!(
+        newton * 4 < ppd,
+        "newton-pcg {newton} iterations, ppd {ppd}"
+    );
+}
