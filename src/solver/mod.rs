@@ -8,7 +8,8 @@
 //!             pass C: α_i = min(1, Δ_i·r_i / Δ_i·(HΔ)_i), y += α Δ       (Eq. 30–32, below)
 //!             swept obstacle projection; self-contact local step every `frequency`-th
 //!             iteration (default: none inside the loop)
-//!             stop when the iterate moved less than tolerance, or after max_iterations
+//!             stop when the force residual (residual.rs) is within force_tolerance (or the
+//!             iterate moved less than tolerance, if set), or after max_iterations
 //! finalise    self-contact local step (clamp, barrier descent Eq. 47–53, clamp), friction
 //!             (obstacles, membranes), final CCD pass from the last certified positions,
 //!             vⁿ⁺¹ = (yⁿ⁺¹ − yⁿ)/h
