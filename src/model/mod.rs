@@ -11,6 +11,7 @@
 mod build;
 pub mod motion;
 pub mod obstacle;
+pub mod obstacle_frame;
 pub mod sdf;
 pub mod weights;
 

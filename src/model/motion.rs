@@ -132,8 +132,15 @@ impl RigidMotion {
 
     /// Where the material point that was at `p0` at t = 0 is at time `t`.
     pub fn apply(&self, p0: Vec3, t: Real) -> Vec3 {
+        self.apply_by(&self.rotation(t), p0, t)
+    }
+
+    /// [`apply`](Self::apply) with the rotation at `t` already computed
+    /// (`rotation == self.rotation(t)`; the same result, without evaluating it again).
+    #[inline]
+    pub fn apply_by(&self, rotation: &Mat3, p0: Vec3, t: Real) -> Vec3 {
         let tau = self.active_time(t);
-        self.center + self.velocity * tau + self.rotation(t) * (p0 - self.center)
+        self.center + self.velocity * tau + *rotation * (p0 - self.center)
     }
 
     /// Maps a point at time `t` back to its t = 0 position (for evaluating body-fixed shapes).

@@ -6,6 +6,7 @@
 
 use crate::math::{Mat3, Real, Vec3};
 use crate::model::obstacle::advancement_tolerance;
+use crate::model::obstacle_frame::{ObstacleFrame, PartCull};
 use crate::model::Model;
 use rayon::prelude::*;
 
@@ -105,7 +106,153 @@ fn project_vertex(model: &Model, xi: Real, p: &mut Vec3, t: Real) -> ObstacleCon
 ///
 /// `Solver` calls it after the predictor and after every iteration, with `start` the positions
 /// at the step's start.
+///
+/// Each obstacle's transforms at `t0` and `t1` are evaluated once per call
+/// ([`ObstacleFrame`]); per vertex, obstacles whose bounding box is out of reach are skipped and
+/// only the parts of a compound that can be the closest near the vertex are evaluated
+/// ([`PartCull`]). The result is bit-identical to [`project_obstacles_swept_reference`].
 pub fn project_obstacles_swept(
+    model: &Model,
+    start: &[Vec3],
+    y: &mut [Vec3],
+    contacts: &mut [ObstacleContact],
+    t0: Real,
+    t1: Real,
+) {
+    if model.obstacles.is_empty() {
+        return;
+    }
+    if model.obstacles.len() > MAX_CACHED_OBSTACLES {
+        return project_obstacles_swept_reference(model, start, y, contacts, t0, t1);
+    }
+    let frames: Vec<ObstacleFrame> = model
+        .obstacles
+        .iter()
+        .map(|o| ObstacleFrame::new(o, t0, t1))
+        .collect();
+    let frames = &frames[..];
+    y.par_iter_mut()
+        .zip(contacts.par_iter_mut())
+        .enumerate()
+        .for_each(|(i, (p, c))| {
+            *c = ObstacleContact::default();
+            if model.kinematic[i] {
+                return;
+            }
+            let xi = model.membrane(i).thickness;
+            let mut culls = [PartCull::NONE; MAX_CACHED_OBSTACLES];
+            let culls = &mut culls[..frames.len()];
+            if let Some((s, k)) = earliest_contact_in(frames, culls, xi, 1.0, start[i], *p, false) {
+                let f = &frames[k];
+                let ts = t0 + s * (t1 - t0);
+                let body = f.body_point(start[i] + (*p - start[i]) * s, ts);
+                let (_, n0) = f.shape_distance(body, &mut culls[k]);
+                let q = f.world_point_at_end(body);
+                let n = f.rotation_at_end() * n0;
+                let rest = *p - q;
+                let slide = rest - n * rest.dot(n).min(0.0);
+                // see project_obstacles_swept_reference
+                let g = earliest_contact_in(frames, culls, xi, 0.5, q, q + slide, true)
+                    .map_or(1.0, |(g, _)| g);
+                *p = q + slide * g;
+                let o = f.obstacle;
+                let (d, n) = f.distance_at_end(*p, &mut culls[k]);
+                let d = d - xi;
+                if d < advancement_tolerance(o.thickness + xi) {
+                    *p -= n * d;
+                }
+            }
+            *c = project_vertex_in(frames, culls, xi, p);
+        });
+}
+
+/// Obstacles a vertex keeps [`PartCull`]s for on the stack; models with more take the
+/// uncached path.
+const MAX_CACHED_OBSTACLES: usize = 16;
+
+/// [`earliest_contact_reference`] through the frames: over the step, or (`at_end`) within
+/// its end.
+fn earliest_contact_in(
+    frames: &[ObstacleFrame],
+    culls: &mut [PartCull],
+    xi: Real,
+    fraction: Real,
+    a: Vec3,
+    b: Vec3,
+    at_end: bool,
+) -> Option<(Real, usize)> {
+    let mut best: Option<(Real, usize)> = None;
+    for (k, (f, cull)) in frames.iter().zip(culls.iter_mut()).enumerate() {
+        let thickness = f.obstacle.thickness;
+        let xi = fraction * (thickness + xi) - thickness;
+        let found = if at_end {
+            f.first_contact_at_end(xi, a, b, cull)
+        } else {
+            f.first_contact(xi, a, b, cull)
+        };
+        if let Some(s) = found {
+            if best.is_none_or(|(b, _)| s < b) {
+                best = Some((s, k));
+            }
+        }
+    }
+    best
+}
+
+/// [`project_vertex`] at the step's end through the frames. Obstacles provably beyond the
+/// touching tolerance are not evaluated, and a round that pushed nothing leaves the final
+/// contact pass the values it already has.
+fn project_vertex_in(
+    frames: &[ObstacleFrame],
+    culls: &mut [PartCull],
+    xi: Real,
+    p: &mut Vec3,
+) -> ObstacleContact {
+    let mut seen = [None; MAX_CACHED_OBSTACLES];
+    let mut settled = false;
+    for _ in 0..3 {
+        let mut pushed = false;
+        for (k, (f, cull)) in frames.iter().zip(culls.iter_mut()).enumerate() {
+            let limit = touching_tolerance(f.obstacle.thickness + xi);
+            let found = f.distance_at_end_unless_beyond(*p, xi, limit, cull);
+            seen[k] = found;
+            if let Some((d, n)) = found {
+                let d = d - xi;
+                if d < 0.0 {
+                    *p -= n * d;
+                    pushed = true;
+                }
+            }
+        }
+        if !pushed {
+            settled = true;
+            break;
+        }
+    }
+    let mut contact = ObstacleContact::default();
+    for (k, (f, cull)) in frames.iter().zip(culls.iter_mut()).enumerate() {
+        let limit = touching_tolerance(f.obstacle.thickness + xi);
+        let found = if settled {
+            seen[k]
+        } else {
+            f.distance_at_end_unless_beyond(*p, xi, limit, cull)
+        };
+        if let Some((d, n)) = found {
+            if d - xi <= limit {
+                contact = ObstacleContact {
+                    obstacle: k as u32 + 1,
+                    normal: n,
+                };
+            }
+        }
+    }
+    contact
+}
+
+/// The uncached reference of [`project_obstacles_swept`]: the same projection through the
+/// plain [`Obstacle`](crate::model::Obstacle) queries (every transform evaluated per query,
+/// every part of a compound per evaluation). Tests check that both agree bit for bit.
+pub fn project_obstacles_swept_reference(
     model: &Model,
     start: &[Vec3],
     y: &mut [Vec3],
@@ -125,7 +272,7 @@ pub fn project_obstacles_swept(
                 return;
             }
             let xi = model.membrane(i).thickness;
-            if let Some((s, k)) = earliest_contact(model, xi, 1.0, start[i], *p, t0, t1) {
+            if let Some((s, k)) = earliest_contact_reference(model, xi, 1.0, start[i], *p, t0, t1) {
                 let o = &model.obstacles[k];
                 let ts = t0 + s * (t1 - t0);
                 let body = o.motion.inverse_apply(start[i] + (*p - start[i]) * s, ts);
@@ -138,8 +285,8 @@ pub fn project_obstacles_swept(
                 // thickened surface, so it is stopped only where it would come within half the
                 // clearance of an obstacle (across a thin edge, say), and the static projection
                 // below handles the rest from the right side
-                let f =
-                    earliest_contact(model, xi, 0.5, q, q + slide, t1, t1).map_or(1.0, |(f, _)| f);
+                let f = earliest_contact_reference(model, xi, 0.5, q, q + slide, t1, t1)
+                    .map_or(1.0, |(f, _)| f);
                 *p = q + slide * f;
                 // advancement stops within its tolerance of the surface: land on it
                 let (d, n) = o.distance_at(*p, t1);
@@ -154,7 +301,7 @@ pub fn project_obstacles_swept(
 
 /// The earliest [`Obstacle::first_contact`](crate::model::Obstacle::first_contact) over all
 /// obstacles, `(s, obstacle index)`, for the clearance `fraction × (obstacle thickness + xi)`.
-fn earliest_contact(
+fn earliest_contact_reference(
     model: &Model,
     xi: Real,
     fraction: Real,
@@ -197,6 +344,11 @@ pub fn apply_friction(
     if model.obstacles.is_empty() {
         return 0;
     }
+    let frames: Vec<ObstacleFrame> = model
+        .obstacles
+        .iter()
+        .map(|o| ObstacleFrame::new(o, t0, t1))
+        .collect();
     let touching: Vec<bool> = y
         .par_iter_mut()
         .enumerate()
@@ -205,16 +357,18 @@ pub fn apply_friction(
             if model.kinematic[i] || c.obstacle == 0 {
                 return false;
             }
-            let o = &model.obstacles[c.obstacle as usize - 1];
+            let f = &frames[c.obstacle as usize - 1];
+            let o = f.obstacle;
+            let mut cull = PartCull::NONE;
             let xi = model.membrane(i).thickness;
-            let (d, n) = o.distance_at(*p, t1);
+            let (d, n) = f.distance_at_end(*p, &mut cull);
             if d - xi > touching_tolerance(o.thickness + xi) {
                 return false;
             }
             let push = (*p - predicted[i]).dot(n).max(0.0);
             // displacement relative to the obstacle's material point that was under the vertex
-            let body_point = o.motion.inverse_apply(start[i], t0);
-            let relative = *p - o.motion.apply(body_point, t1);
+            let body_point = f.body_point_at_start(start[i]);
+            let relative = *p - f.world_point_at_end(body_point);
             let tangential = relative - n * relative.dot(n);
             let slip = tangential.length();
             let limit = o.friction * push;
@@ -224,7 +378,7 @@ pub fn apply_friction(
                 *p -= tangential * (limit / slip);
             }
             // friction moves along the tangent plane; stay outside curved obstacles
-            let (d, n) = o.distance_at(*p, t1);
+            let (d, n) = f.distance_at_end(*p, &mut cull);
             let d = d - xi;
             if d < 0.0 {
                 *p -= n * d;
@@ -403,5 +557,127 @@ mod tests {
         project_obstacles_swept(&model, &start, &mut y, &mut contacts, 0.0, H);
         assert_eq!(y, before);
         assert!(contacts.iter().all(|c| c.obstacle == 0));
+    }
+
+    /// A vertex resting 1 cm above a big part of a compound and shot through a small part
+    /// 10 cm above it within one step is stopped below the small part (the culling keeps every
+    /// part the path can reach), fixed and swinging, and bit for bit as the reference.
+    #[test]
+    fn a_fast_vertex_is_stopped_by_a_small_part_far_from_its_closest_one() {
+        use crate::model::motion::Swing;
+        let compound = Shape::compound(vec![
+            Shape::Sphere {
+                center: Vec3::new(0.0, -0.3, 0.0),
+                radius: 0.29,
+            },
+            Shape::Capsule {
+                a: Vec3::new(1.5, 0.0, 0.0),
+                b: Vec3::new(1.6, 0.0, 0.0),
+                radius: 0.05,
+            },
+            Shape::Sphere {
+                center: Vec3::new(0.0, 0.1, 0.0),
+                radius: 0.004,
+            },
+        ]);
+        let swinging = RigidMotion {
+            axis: Vec3::Z,
+            center: Vec3::new(0.0, -0.3, 0.0),
+            swing: Swing {
+                amplitude: 1.0,
+                frequency: 2.0,
+            },
+            ..Default::default()
+        };
+        for motion in [RigidMotion::fixed(), swinging] {
+            let model = model_with(compound.clone(), motion);
+            let start = model.rest_positions.clone();
+            let (t0, t1) = (0.1, 0.1 + H);
+            let small = Vec3::new(0.0, 0.1, 0.0);
+            let aim = (motion.apply(small, 0.5 * (t0 + t1)) - start[4]) * 2.0;
+            let y: Vec<Vec3> = start.iter().map(|p| *p + aim).collect();
+            let (mut a, mut b) = (y.clone(), y.clone());
+            let mut ca = vec![ObstacleContact::default(); y.len()];
+            let mut cb = ca.clone();
+            project_obstacles_swept(&model, &start, &mut a, &mut ca, t0, t1);
+            project_obstacles_swept_reference(&model, &start, &mut b, &mut cb, t0, t1);
+            assert_eq!(a, b, "{motion:?}");
+            // the centre vertex heads straight at the small sphere
+            let o = &model.obstacles[0];
+            let centre = motion.apply(small, t1);
+            assert!(
+                a[4].y < centre.y - 0.004,
+                "{motion:?}: went through to {}",
+                a[4]
+            );
+            assert!(
+                o.distance_at(a[4], t1).0 - XI >= -1e-9,
+                "{motion:?}: inside"
+            );
+            assert_eq!(ca[4].obstacle, 1, "{motion:?}");
+            assert!(ca[4].normal.y < -0.5, "{motion:?}: {}", ca[4].normal);
+        }
+    }
+
+    /// The solver's swept obstacle projection (transforms cached per call, far obstacles and
+    /// compound parts culled) gives bit for bit the positions and contacts of the uncached
+    /// reference, on the skirt's states over its first steps (the legs swinging) and on iterates
+    /// pulled into the avatar and perturbed by up to 5 cm, so that vertices cross parts within a
+    /// step.
+    #[test]
+    fn the_culled_swept_projection_matches_the_uncached_reference_on_the_skirt() {
+        use crate::solver::Solver;
+        let loaded = crate::scene::load("skirt", &["quality=ci".to_string()]).unwrap();
+        let built = loaded.build().unwrap();
+        let model = &built.model;
+        let mut state = built.state.clone();
+        let params = loaded.scene.solver_params();
+        let h = params.time_step;
+        let mut solver = Solver::new(model, params, &state);
+        let mut seed = 11u64;
+        let mut next = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as Real / (1u64 << 53) as Real - 0.5
+        };
+        let n = model.vertex_count();
+        let (mut touched, mut moved) = (0, 0);
+        for step in 0..120 {
+            if step % 10 == 0 {
+                let (t0, t1) = (state.time, state.time + h);
+                for (scale, pull) in [(0.0, 0.0), (0.002, 0.3), (0.02, 0.6), (0.1, 0.3)] {
+                    // towards the avatar's axis and down (by up to 18 cm), into its parts
+                    let start = state.positions.clone();
+                    let y: Vec<Vec3> = start
+                        .iter()
+                        .zip(&state.velocities)
+                        .map(|(p, v)| {
+                            let towards = Vec3::new(-p.x, -0.3, -p.z) * pull;
+                            *p + *v * h + towards + Vec3::new(next(), next(), next()) * scale
+                        })
+                        .collect();
+                    let (mut a, mut b) = (y.clone(), y.clone());
+                    let mut ca = vec![ObstacleContact::default(); n];
+                    let mut cb = ca.clone();
+                    project_obstacles_swept(model, &start, &mut a, &mut ca, t0, t1);
+                    project_obstacles_swept_reference(model, &start, &mut b, &mut cb, t0, t1);
+                    for i in 0..n {
+                        let at = format!("step {step}, scale {scale}, pull {pull}: vertex {i}");
+                        let bits = |v: Vec3| v.to_array().map(Real::to_bits);
+                        assert_eq!(bits(a[i]), bits(b[i]), "{at}");
+                        assert_eq!(ca[i].obstacle, cb[i].obstacle, "{at}");
+                        assert_eq!(bits(ca[i].normal), bits(cb[i].normal), "{at}");
+                    }
+                    touched += ca.iter().filter(|c| c.obstacle != 0).count();
+                    moved += a.iter().zip(&y).filter(|(p, q)| p != q).count();
+                }
+            }
+            solver.step(model, &mut state).unwrap();
+        }
+        assert!(
+            touched > 200 && moved > 1000,
+            "{touched} contacts, {moved} moved"
+        );
     }
 }
