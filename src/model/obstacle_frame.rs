@@ -333,8 +333,14 @@ impl<'a> ObstacleFrame<'a> {
         let m = &self.obstacle.motion;
         let dt = (t1 - t0).abs();
         let obstacle_travel = self.linear_speed * dt;
-        let r = (a - c0).length().max((b - c1).length()) + obstacle_travel;
-        let speed = (b - a).length() + obstacle_travel + self.spin * dt * r;
+        let turn = self.spin * dt;
+        let speed = if turn == 0.0 && a.is_finite() && b.is_finite() {
+            // `+ 0 × r` with a finite r adds nothing: skip the two lengths of r
+            (b - a).length() + obstacle_travel + 0.0
+        } else {
+            let r = (a - c0).length().max((b - c1).length()) + obstacle_travel;
+            (b - a).length() + obstacle_travel + turn * r
+        };
         let rate = self.lipschitz * speed;
         let clearance = self.obstacle.thickness + xi;
         let tolerance = advancement_tolerance(clearance);
@@ -352,9 +358,8 @@ impl<'a> ObstacleFrame<'a> {
                     let lower = bounds.outside_distance(q);
                     if lower > 0.0 {
                         let gap = lower - clearance;
-                        if gap > tolerance
-                            && (rate.is_nan() || rate <= 0.0 || s + gap / rate >= 1.0)
-                        {
+                        // (`gap ≥ rate` implies `0 + gap / rate ≥ 1` after rounding too)
+                        if gap > tolerance && (rate.is_nan() || rate <= 0.0 || gap >= rate) {
                             return None;
                         }
                     }
