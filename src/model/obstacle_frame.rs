@@ -66,13 +66,17 @@ impl Aabb {
         }
     }
 
-    /// A lower bound of the distance from `q` to any shape inside the box, valid where it is
-    /// positive (outside the box, less the rounding slack).
+    /// Whether every point of the box is farther than `need` (≥ 0) from `q`, by more than the
+    /// rounding slack (compared squared: no square root).
     #[inline]
-    fn outside_distance(&self, q: Vec3) -> Real {
+    fn beyond(&self, q: Vec3, need: Real) -> bool {
+        if need.is_nan() || need < 0.0 {
+            return false;
+        }
         let outside = (self.lo - q).max(q - self.hi).max(Vec3::ZERO);
         let scale = 1.0 + q.abs().max_element() + self.lo.abs().max(self.hi.abs()).max_element();
-        outside.length() - SLACK * scale
+        let reach = need + SLACK * scale;
+        outside.length_squared() > reach * reach * (1.0 + 1e-12)
     }
 }
 
@@ -284,8 +288,8 @@ impl<'a> ObstacleFrame<'a> {
     ) -> Option<(Real, Vec3)> {
         let q = self.motion().inverse_apply_by(&self.r1, p, self.t1);
         if let Some(b) = &self.bounds {
-            let lower = b.outside_distance(q);
-            if lower > 0.0 && limit >= 0.0 && (lower - self.obstacle.thickness) - xi > limit {
+            // then `(d − thickness) − xi > limit` for the exact d, after rounding too
+            if limit >= 0.0 && b.beyond(q, self.obstacle.thickness + xi + limit) {
                 return None;
             }
         }
@@ -305,7 +309,21 @@ impl<'a> ObstacleFrame<'a> {
 
     /// [`Obstacle::first_contact`] over the step (`a` at `t0`, `b` at `t1`).
     pub fn first_contact(&self, xi: Real, a: Vec3, b: Vec3, cull: &mut PartCull) -> Option<Real> {
-        self.first_contact_between(xi, a, b, (self.t0, self.c0), (self.t1, self.c1), cull)
+        self.first_contact_of(xi, a, b, (b - a).length(), cull)
+    }
+
+    /// [`first_contact`](Self::first_contact) with `length == (b − a).length()` (shared by all
+    /// obstacles a path is swept against).
+    pub fn first_contact_of(
+        &self,
+        xi: Real,
+        a: Vec3,
+        b: Vec3,
+        length: Real,
+        cull: &mut PartCull,
+    ) -> Option<Real> {
+        let ends = ((self.t0, self.c0), (self.t1, self.c1));
+        self.first_contact_between(xi, a, b, length, ends, cull)
     }
 
     /// [`Obstacle::first_contact`] for a path within the step's end (`t0 = t1 =` the end).
@@ -316,7 +334,8 @@ impl<'a> ObstacleFrame<'a> {
         b: Vec3,
         cull: &mut PartCull,
     ) -> Option<Real> {
-        self.first_contact_between(xi, a, b, (self.t1, self.c1), (self.t1, self.c1), cull)
+        let ends = ((self.t1, self.c1), (self.t1, self.c1));
+        self.first_contact_between(xi, a, b, (b - a).length(), ends, cull)
     }
 
     /// The arithmetic of [`Obstacle::first_contact`], with the cached transforms, the box
@@ -326,8 +345,8 @@ impl<'a> ObstacleFrame<'a> {
         xi: Real,
         a: Vec3,
         b: Vec3,
-        (t0, c0): (Real, Vec3),
-        (t1, c1): (Real, Vec3),
+        length: Real,
+        ((t0, c0), (t1, c1)): ((Real, Vec3), (Real, Vec3)),
         cull: &mut PartCull,
     ) -> Option<Real> {
         let m = &self.obstacle.motion;
@@ -336,10 +355,10 @@ impl<'a> ObstacleFrame<'a> {
         let turn = self.spin * dt;
         let speed = if turn == 0.0 && a.is_finite() && b.is_finite() {
             // `+ 0 × r` with a finite r adds nothing: skip the two lengths of r
-            (b - a).length() + obstacle_travel + 0.0
+            length + obstacle_travel + 0.0
         } else {
             let r = (a - c0).length().max((b - c1).length()) + obstacle_travel;
-            (b - a).length() + obstacle_travel + turn * r
+            length + obstacle_travel + turn * r
         };
         let rate = self.lipschitz * speed;
         let clearance = self.obstacle.thickness + xi;
@@ -352,16 +371,17 @@ impl<'a> ObstacleFrame<'a> {
             let t = t0 + s * (t1 - t0);
             let q = m.inverse_apply_by(&self.rotation(t), a + (b - a) * s, t);
             if step == 0 {
-                // the exact gap is at least the box bound's: where that one already ends the
-                // advancement in one step (no contact), so does the exact one
+                // where the box shows `d − clearance > tolerance` and `≥ rate` for the exact d,
+                // the advancement ends in one step (no contact): skip the evaluation
                 if let Some(bounds) = &self.bounds {
-                    let lower = bounds.outside_distance(q);
-                    if lower > 0.0 {
-                        let gap = lower - clearance;
-                        // (`gap ≥ rate` implies `0 + gap / rate ≥ 1` after rounding too)
-                        if gap > tolerance && (rate.is_nan() || rate <= 0.0 || gap >= rate) {
-                            return None;
-                        }
+                    let rate_ok = !(rate.is_nan() || rate <= 0.0);
+                    let margin = if rate_ok {
+                        tolerance.max(rate)
+                    } else {
+                        tolerance
+                    };
+                    if bounds.beyond(q, clearance + margin) {
+                        return None;
                     }
                 }
             }

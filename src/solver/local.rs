@@ -182,13 +182,14 @@ fn earliest_contact_in(
     at_end: bool,
 ) -> Option<(Real, usize)> {
     let mut best: Option<(Real, usize)> = None;
+    let length = (b - a).length();
     for (k, (f, cull)) in frames.iter().zip(culls.iter_mut()).enumerate() {
         let thickness = f.obstacle.thickness;
         let xi = fraction * (thickness + xi) - thickness;
         let found = if at_end {
             f.first_contact_at_end(xi, a, b, cull)
         } else {
-            f.first_contact(xi, a, b, cull)
+            f.first_contact_of(xi, a, b, length, cull)
         };
         if let Some(s) = found {
             if best.is_none_or(|(b, _)| s < b) {
