@@ -140,30 +140,47 @@ pub fn project_obstacles_swept(
                 return;
             }
             let xi = model.membrane(i).thickness;
-            let mut culls = [PartCull::NONE; MAX_CACHED_OBSTACLES];
-            let culls = &mut culls[..frames.len()];
-            if let Some((s, k)) = earliest_contact_in(frames, culls, xi, 1.0, start[i], *p, false) {
-                let f = &frames[k];
-                let ts = t0 + s * (t1 - t0);
-                let body = f.body_point(start[i] + (*p - start[i]) * s, ts);
-                let (_, n0) = f.shape_distance(body, &mut culls[k]);
-                let q = f.world_point_at_end(body);
-                let n = f.rotation_at_end() * n0;
-                let rest = *p - q;
-                let slide = rest - n * rest.dot(n).min(0.0);
-                // see project_obstacles_swept_reference
-                let g = earliest_contact_in(frames, culls, xi, 0.5, q, q + slide, true)
-                    .map_or(1.0, |(g, _)| g);
-                *p = q + slide * g;
-                let o = f.obstacle;
-                let (d, n) = f.distance_at_end(*p, &mut culls[k]);
-                let d = d - xi;
-                if d < advancement_tolerance(o.thickness + xi) {
-                    *p -= n * d;
-                }
-            }
-            *c = project_vertex_in(frames, culls, xi, p);
+            // culling state on the stack, sized for the model (small models clear less)
+            *c = if frames.len() <= 4 {
+                swept_vertex::<4>(frames, xi, start[i], p, t0, t1)
+            } else {
+                swept_vertex::<MAX_CACHED_OBSTACLES>(frames, xi, start[i], p, t0, t1)
+            };
         });
+}
+
+/// One free vertex of [`project_obstacles_swept`] (`N ≥ frames.len()`).
+fn swept_vertex<const N: usize>(
+    frames: &[ObstacleFrame],
+    xi: Real,
+    start: Vec3,
+    p: &mut Vec3,
+    t0: Real,
+    t1: Real,
+) -> ObstacleContact {
+    let mut culls = [PartCull::NONE; N];
+    let culls = &mut culls[..frames.len()];
+    if let Some((s, k)) = earliest_contact_in(frames, culls, xi, 1.0, start, *p, false) {
+        let f = &frames[k];
+        let ts = t0 + s * (t1 - t0);
+        let body = f.body_point(start + (*p - start) * s, ts);
+        let (_, n0) = f.shape_distance(body, &mut culls[k]);
+        let q = f.world_point_at_end(body);
+        let n = f.rotation_at_end() * n0;
+        let rest = *p - q;
+        let slide = rest - n * rest.dot(n).min(0.0);
+        // see project_obstacles_swept_reference
+        let g =
+            earliest_contact_in(frames, culls, xi, 0.5, q, q + slide, true).map_or(1.0, |(g, _)| g);
+        *p = q + slide * g;
+        let o = f.obstacle;
+        let (d, n) = f.distance_at_end(*p, &mut culls[k]);
+        let d = d - xi;
+        if d < advancement_tolerance(o.thickness + xi) {
+            *p -= n * d;
+        }
+    }
+    project_vertex_in(frames, culls, xi, p)
 }
 
 /// Obstacles a vertex keeps [`PartCull`]s for on the stack; models with more take the
