@@ -168,6 +168,7 @@ fn swept_vertex<const N: usize>(
         let q = f.world_point_at_end(body);
         let n = f.rotation_at_end() * n0;
         let rest = *p - q;
+        let leaving = rest.dot(n) >= 0.0;
         let slide = rest - n * rest.dot(n).min(0.0);
         // see project_obstacles_swept_reference
         let g =
@@ -176,7 +177,7 @@ fn swept_vertex<const N: usize>(
         let o = f.obstacle;
         let (d, n) = f.distance_at_end(*p, &mut culls[k]);
         let d = d - xi;
-        if d < advancement_tolerance(o.thickness + xi) {
+        if d < advancement_tolerance(o.thickness + xi) && !leaving {
             *p -= n * d;
         }
     }
