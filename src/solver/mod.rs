@@ -591,16 +591,8 @@ impl Solver {
         }
 
         // pass A
+        self.pass_a(model);
         let y = &self.iterate;
-        self.neighbor_terms
-            .par_chunks_mut(CHUNK)
-            .zip(self.blocks.par_chunks_mut(CHUNK))
-            .enumerate()
-            .for_each(|(c, (terms, blocks))| {
-                for (k, (t, b)) in terms.iter_mut().zip(blocks).enumerate() {
-                    (*t, *b) = kernels::gather_terms(model, y, c * CHUNK + k);
-                }
-            });
 
         // pass B
         let (terms, blocks, predicted) = (&self.neighbor_terms, &self.blocks, &self.predicted);
@@ -747,16 +739,8 @@ impl Solver {
     fn measure_force_residual(&mut self, model: &Model) -> (Real, Real) {
         let h2 = self.params.time_step.powi(2);
         let n = self.iterate.len();
+        self.pass_a(model);
         let y = &self.iterate;
-        self.neighbor_terms
-            .par_chunks_mut(CHUNK)
-            .zip(self.blocks.par_chunks_mut(CHUNK))
-            .enumerate()
-            .for_each(|(c, (terms, blocks))| {
-                for (k, (t, b)) in terms.iter_mut().zip(blocks).enumerate() {
-                    (*t, *b) = kernels::gather_terms(model, y, c * CHUNK + k);
-                }
-            });
         if self.final_residual.len() != n {
             self.final_residual = vec![Vec3::ZERO; n];
         }
@@ -791,6 +775,20 @@ impl Solver {
             .iter()
             .fold((0.0, 0.0), |(w, s), &(pw, ps)| (max_or_nan(w, pw), s + ps));
         (worst, sum / free as Real)
+    }
+
+    /// Pass A at the iterate: the terms the gathers read and the blocks `B_i`.
+    fn pass_a(&mut self, model: &Model) {
+        let y = &self.iterate;
+        self.neighbor_terms
+            .par_chunks_mut(CHUNK)
+            .zip(self.blocks.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, (terms, blocks))| {
+                for (k, (t, b)) in terms.iter_mut().zip(blocks).enumerate() {
+                    (*t, *b) = kernels::gather_terms(model, y, c * CHUNK + k);
+                }
+            });
     }
 
     /// `product = H delta` (kinematic rows zero).
