@@ -13,7 +13,7 @@ use pericloth::material::{Material, Stretching};
 use pericloth::math::{Real, Vec3};
 use pericloth::mesh::generators;
 use pericloth::model::{MembraneParams, Model, ModelBuilder, Obstacle, RigidMotion, Shape, State};
-use pericloth::solver::{Solver, SolverParams};
+use pericloth::solver::{Solver, SolverMethod, SolverParams};
 
 /// Everything a run produces, as bit patterns.
 #[derive(Debug, PartialEq, Eq)]
@@ -165,6 +165,46 @@ fn cloth_on_a_sphere_is_bit_identical_on_1_and_2_threads() {
     let f = assert_thread_count_independent(&model, params, 80);
     let contacts = f.reports.iter().map(|r| r.2).max().unwrap_or(0);
     eprintln!("largest number of contacts in a step: {contacts}");
+    assert!(
+        contacts > 10,
+        "the cloth barely touched the sphere ({contacts} contacts)"
+    );
+}
+
+/// `newton-pcg` on the same drop: its CG dot products and line-search energies are summed per
+/// fixed chunk, so it is bit-identical on any thread count too.
+#[test]
+fn newton_pcg_on_a_sphere_is_bit_identical_on_1_and_2_threads() {
+    let mesh = generators::jittered_grid(0.8, 0.8, 25, 25, 0.2, 3)
+        .translated(Vec3::new(0.05, 0.26, -0.03));
+    let mut b = ModelBuilder::new();
+    let params = MembraneParams {
+        material: Material::Stretching(Stretching { s0: 500.0, n: 3 }),
+        bending: 0.01,
+        thickness: 0.003,
+        density: 0.2,
+        ..Default::default()
+    };
+    b.add_membrane(&mesh, &params).expect("membrane");
+    b.add_obstacle(Obstacle {
+        shape: Shape::Sphere {
+            center: Vec3::ZERO,
+            radius: 0.25,
+        },
+        thickness: 0.002,
+        friction: 0.4,
+        motion: RigidMotion::fixed(),
+    });
+    let model = b.build().expect("model");
+    let params = SolverParams {
+        time_step: 2e-3,
+        max_iterations: 20,
+        force_tolerance: 1e-3,
+        method: SolverMethod::NewtonPcg,
+        ..Default::default()
+    };
+    let f = assert_thread_count_independent(&model, params, 60);
+    let contacts = f.reports.iter().map(|r| r.2).max().unwrap_or(0);
     assert!(
         contacts > 10,
         "the cloth barely touched the sphere ({contacts} contacts)"
