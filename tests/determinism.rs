@@ -130,10 +130,8 @@ fn hanging_jittered_cloth_is_bit_identical_on_1_and_2_threads() {
     assert!(moved > 1e-3, "the cloth barely moved ({moved:e} m)");
 }
 
-/// A jittered cloth dropped onto a sphere with friction and a little bending: obstacle
-/// projection and friction in the loop.
-#[test]
-fn cloth_on_a_sphere_is_bit_identical_on_1_and_2_threads() {
+/// A jittered cloth over a sphere with friction and a little bending.
+fn cloth_over_sphere() -> Model {
     let mesh = generators::jittered_grid(0.8, 0.8, 25, 25, 0.2, 3)
         .translated(Vec3::new(0.05, 0.26, -0.03));
     let mut b = ModelBuilder::new();
@@ -154,7 +152,13 @@ fn cloth_on_a_sphere_is_bit_identical_on_1_and_2_threads() {
         friction: 0.4,
         motion: RigidMotion::fixed(),
     });
-    let model = b.build().expect("model");
+    b.build().expect("model")
+}
+
+/// The cloth dropped onto the sphere: obstacle projection and friction in the loop.
+#[test]
+fn cloth_on_a_sphere_is_bit_identical_on_1_and_2_threads() {
+    let model = cloth_over_sphere();
     let params = SolverParams {
         time_step: 2e-3,
         max_iterations: 20,
@@ -175,27 +179,7 @@ fn cloth_on_a_sphere_is_bit_identical_on_1_and_2_threads() {
 /// fixed chunk, so it is bit-identical on any thread count too.
 #[test]
 fn newton_pcg_on_a_sphere_is_bit_identical_on_1_and_2_threads() {
-    let mesh = generators::jittered_grid(0.8, 0.8, 25, 25, 0.2, 3)
-        .translated(Vec3::new(0.05, 0.26, -0.03));
-    let mut b = ModelBuilder::new();
-    let params = MembraneParams {
-        material: Material::Stretching(Stretching { s0: 500.0, n: 3 }),
-        bending: 0.01,
-        thickness: 0.003,
-        density: 0.2,
-        ..Default::default()
-    };
-    b.add_membrane(&mesh, &params).expect("membrane");
-    b.add_obstacle(Obstacle {
-        shape: Shape::Sphere {
-            center: Vec3::ZERO,
-            radius: 0.25,
-        },
-        thickness: 0.002,
-        friction: 0.4,
-        motion: RigidMotion::fixed(),
-    });
-    let model = b.build().expect("model");
+    let model = cloth_over_sphere();
     let params = SolverParams {
         time_step: 2e-3,
         max_iterations: 20,

@@ -386,8 +386,7 @@ impl Solver {
         }
         let method = self.params.method;
         self.acceleration.newton_initial_gradient = 0.0;
-        self.newton.initial_norm = 0.0;
-        self.newton.cg_iterations = 0;
+        self.newton.begin_step();
         if method.checks_energy() || method == SolverMethod::PpdAnderson {
             let g0 = self.potential(model);
             let rho = self.params.chebyshev_rho;
@@ -602,12 +601,8 @@ impl Solver {
             if model.kinematic[j] {
                 return (Vec3::ZERO, Sym3::ZERO, Vec3::ZERO, 0.0);
             }
-            let (gradient, diagonal) =
-                kernels::gradient_and_diagonal_split(model, terms, blocks, y, j);
-            let m = model.masses[j];
-            let r = (predicted[j] - y[j]) * m - gradient * h2;
+            let (r, block) = residual_and_block(model, terms, blocks, predicted, y, h2, j);
             let force = residual::relative_residual(model, &contacts[j], r, h2, j);
-            let block = Sym3::from_scale(m) + diagonal * h2;
             let dinv = match descent {
                 None => block.inverse(),
                 Some(alpha) => Sym3 {
@@ -752,22 +747,25 @@ impl Solver {
                 *r = if model.kinematic[j] {
                     Vec3::ZERO
                 } else {
-                    let (g, _) = kernels::gradient_and_diagonal_split(model, terms, blocks, y, j);
-                    (predicted[j] - y[j]) * model.masses[j] - g * h2
+                    residual_and_block(model, terms, blocks, predicted, y, h2, j).0
                 };
             });
         if let Some(contact) = &self.self_contact {
             contact.add_barrier_forces(model, &self.iterate, &mut self.final_residual);
         }
-        let (r, contacts) = (&self.final_residual, &self.contacts);
-        let partial: Vec<(Real, Real)> = (0..n)
-            .into_par_iter()
-            .chunks(CHUNK)
-            .map(|idx| {
-                idx.into_iter().fold((0.0, 0.0), |(worst, sum), j| {
-                    let rho = residual::relative_residual(model, &contacts[j], r[j], h2, j);
-                    (max_or_nan(worst, rho), sum + rho)
-                })
+        let contacts = &self.contacts;
+        let partial: Vec<(Real, Real)> = self
+            .final_residual
+            .par_chunks(CHUNK)
+            .enumerate()
+            .map(|(c, rs)| {
+                rs.iter()
+                    .enumerate()
+                    .fold((0.0, 0.0), |(worst, sum), (k, r)| {
+                        let j = c * CHUNK + k;
+                        let rho = residual::relative_residual(model, &contacts[j], *r, h2, j);
+                        (max_or_nan(worst, rho), sum + rho)
+                    })
             })
             .collect();
         let free = model.kinematic.iter().filter(|k| !**k).count().max(1);
@@ -842,6 +840,26 @@ impl Solver {
             rest.x, rest.y, rest.z, self.iterate[bad], terms[bad].max_stretch
         ))
     }
+}
+
+/// Pass B's `r_j = m_j (ỹ_j − y_j) − h² ∂E/∂y_j` and the block `D_j = m_j I + h² Σ_i (B_i + B_j)`
+/// (Eq. 24–25, 43) from pass A's terms.
+#[inline]
+fn residual_and_block(
+    model: &Model,
+    terms: &[NeighborTerms],
+    blocks: &[Sym3],
+    predicted: &[Vec3],
+    y: &[Vec3],
+    h2: Real,
+    j: usize,
+) -> (Vec3, Sym3) {
+    let (gradient, diagonal) = kernels::gradient_and_diagonal_split(model, terms, blocks, y, j);
+    let m = model.masses[j];
+    (
+        (predicted[j] - y[j]) * m - gradient * h2,
+        Sym3::from_scale(m) + diagonal * h2,
+    )
 }
 
 /// `max_i |b_i − a_i|`, NaN-propagating.

@@ -17,8 +17,9 @@
 use super::hessian::{product_gather, product_terms};
 use super::kernels::{self, NeighborTerms, VertexHessian};
 use super::local::{self, ObstacleContact};
+use super::method::dot;
 use super::residual::relative_residual;
-use super::{max_change, max_or_nan, Solver, CHUNK};
+use super::{max_change, max_or_nan, residual_and_block, Solver, CHUNK};
 use crate::math::{Real, Sym3, Vec3};
 use crate::model::{Model, State};
 use rayon::prelude::*;
@@ -56,10 +57,8 @@ pub struct NewtonScratch {
     product: Vec<NeighborTerms>,
     /// The active set: the contact normal a vertex may not move along (zero: free).
     constrained: Vec<Vec3>,
-    /// `‖r₀‖` of the step (the forcing term's scale).
-    pub initial_norm: Real,
-    /// CG iterations in the current step.
-    pub cg_iterations: usize,
+    /// `‖r₀‖` of the step (the forcing term's scale; 0 until its first iteration).
+    initial_norm: Real,
 }
 
 impl NewtonScratch {
@@ -87,8 +86,12 @@ impl NewtonScratch {
             product: vec![NeighborTerms::default(); n],
             constrained: vec![Vec3::ZERO; n],
             initial_norm: 0.0,
-            cg_iterations: 0,
         };
+    }
+
+    /// A new step: the forcing term's scale is the step's first residual.
+    pub fn begin_step(&mut self) {
+        self.initial_norm = 0.0;
     }
 }
 
@@ -117,31 +120,23 @@ fn newton_pass_a(
 /// `G(y) = Σ ½ m ‖y − ỹ‖² + h² Σ W_i` from per-vertex energies, summed per fixed chunk and
 /// then in chunk order (the same bits on any thread count).
 fn potential(model: &Model, predicted: &[Vec3], y: &[Vec3], energy: &[Real], h2: Real) -> Real {
-    let partial: Vec<Real> = (0..y.len())
-        .into_par_iter()
-        .chunks(CHUNK)
-        .map(|idx| {
-            idx.into_iter()
-                .map(|i| {
+    let partial: Vec<Real> = energy
+        .par_chunks(CHUNK)
+        .enumerate()
+        .map(|(c, es)| {
+            es.iter()
+                .enumerate()
+                .map(|(k, e)| {
+                    let i = c * CHUNK + k;
                     let inertia = if model.kinematic[i] {
                         0.0
                     } else {
                         0.5 * model.masses[i] * (y[i] - predicted[i]).length_squared()
                     };
-                    inertia + h2 * energy[i]
+                    inertia + h2 * e
                 })
                 .sum::<Real>()
         })
-        .collect();
-    partial.iter().sum()
-}
-
-/// `Σ a·b`, per fixed chunk then in order (thread-count independent).
-fn dot(a: &[Vec3], b: &[Vec3]) -> Real {
-    let partial: Vec<Real> = a
-        .par_chunks(CHUNK)
-        .zip(b.par_chunks(CHUNK))
-        .map(|(a, b)| a.iter().zip(b).map(|(x, y)| x.dot(*y)).sum::<Real>())
         .collect();
     partial.iter().sum()
 }
@@ -196,10 +191,7 @@ impl Solver {
                         (*g, *p, *nrm) = (Vec3::ZERO, Sym3::ZERO, Vec3::ZERO);
                         continue;
                     }
-                    let (gradient, diagonal) =
-                        kernels::gradient_and_diagonal_split(model, terms, blocks, y, j);
-                    let m = model.masses[j];
-                    let r = (predicted[j] - y[j]) * m - gradient * h2;
+                    let (r, block) = residual_and_block(model, terms, blocks, predicted, y, h2, j);
                     worst = max_or_nan(worst, relative_residual(model, &contacts[j], r, h2, j));
                     let contact = &contacts[j];
                     *nrm = if contact.obstacle != 0 && r.dot(contact.normal) < 0.0 {
@@ -208,7 +200,7 @@ impl Solver {
                         Vec3::ZERO
                     };
                     *g = r - *nrm * nrm.dot(r);
-                    *p = (Sym3::from_scale(m) + diagonal * h2).inverse();
+                    *p = block.inverse();
                 }
                 worst
             })
@@ -238,7 +230,6 @@ impl Solver {
             if curvature.is_nan() || curvature <= 0.0 {
                 break;
             }
-            s.cg_iterations += 1;
             let a = rz / curvature;
             let NewtonScratch {
                 x,
