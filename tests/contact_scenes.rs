@@ -226,3 +226,35 @@ fn the_shot_shell_never_intersects_the_cloth() {
     // the impact is in frame 1; without self-contact the shell is through the cloth by then
     assert_no_frame_intersects("shooting-shell", &[], 4);
 }
+
+/// Issue #10 item 5: six layers piled on the ball. The barrier between layers pushes the bottom
+/// layer down; the local step keeps it out of the obstacles' clearance, so at every step every
+/// vertex stays within 10 % of its clearance `ξ` from the ball and the ground (before, the
+/// bottom layer ended 2.6 mm inside the ball at 24 × 24 per layer).
+#[test]
+fn a_six_layer_pile_keeps_its_clearance_from_the_ball() {
+    let loaded = load("cloth-over-ball", &["quality=ci", "layers=6"]);
+    let built = loaded.build().unwrap();
+    let (model, mut state) = (built.model, built.state);
+    let mut solver = Solver::new(&model, loaded.scene.solver_params(), &state);
+    let mut worst = pericloth::math::Real::INFINITY;
+    let mut touching = 0;
+    for _ in 0..400 {
+        solver.step(&model, &mut state).unwrap();
+        for (i, &p) in state.positions.iter().enumerate() {
+            let xi = model.membrane(i).thickness;
+            for o in &model.obstacles {
+                let (d, _) = o.distance_at(p, state.time);
+                worst = worst.min(d / xi);
+                if d < 1.5 * xi {
+                    touching += 1;
+                }
+            }
+        }
+    }
+    assert!(touching > 0, "the pile never reached an obstacle");
+    assert!(
+        worst >= 0.9,
+        "a vertex came to {worst:.3} ξ from an obstacle (clearance ξ)"
+    );
+}

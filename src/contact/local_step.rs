@@ -52,12 +52,7 @@ const NONE: u32 = u32::MAX;
 
 /// Runs `iterations` descent steps on `z` (module docs).
 ///
-/// # Arguments
-/// - `pairs` — the pairs that may come within reach during the descent.
-/// - `target` — `y`, the global step's iterate (the quadratic term's centre).
-/// - `z` — current positions (intersection-free), updated in place.
-/// - `kinematic` — prescribed vertices (never moved).
-/// - `stiffness` — μ of Eq. 47, multiplying each pair's own [`ContactPair::weight`].
+/// Same as [`barrier_descent_within`] with no constraint.
 pub fn barrier_descent(
     pairs: &[ContactPair],
     target: &[Vec3],
@@ -66,6 +61,42 @@ pub fn barrier_descent(
     stiffness: Real,
     iterations: usize,
     scratch: &mut DescentScratch,
+) -> DescentOutcome {
+    barrier_descent_within(
+        pairs,
+        target,
+        z,
+        kinematic,
+        stiffness,
+        iterations,
+        scratch,
+        &|_, p| p,
+    )
+}
+
+/// Runs `iterations` descent steps on `z` (module docs), each trial position of a vertex `v`
+/// passed through `constrain(v, position)`: a projection onto the vertex's feasible set (the
+/// solver's rigid obstacles, so that the barrier never pushes cloth into an obstacle's
+/// clearance). The line search compares `Φ` at the constrained trials, so `Φ` still never
+/// rises: a projected gradient descent.
+///
+/// # Arguments
+/// - `pairs` — the pairs that may come within reach during the descent.
+/// - `target` — `y`, the global step's iterate (the quadratic term's centre).
+/// - `z` — current positions (intersection-free), updated in place.
+/// - `kinematic` — prescribed vertices (never moved).
+/// - `stiffness` — μ of Eq. 47, multiplying each pair's own [`ContactPair::weight`].
+/// - `constrain` — the feasible-set projection of a vertex's trial position.
+#[allow(clippy::too_many_arguments)]
+pub fn barrier_descent_within(
+    pairs: &[ContactPair],
+    target: &[Vec3],
+    z: &mut [Vec3],
+    kinematic: &[bool],
+    stiffness: Real,
+    iterations: usize,
+    scratch: &mut DescentScratch,
+    constrain: &(dyn Fn(u32, Vec3) -> Vec3 + Sync),
 ) -> DescentOutcome {
     let mut outcome = DescentOutcome::default();
     if pairs.is_empty() {
@@ -145,7 +176,8 @@ pub fn barrier_descent(
         let mut accepted = None;
         for _ in 0..=MAX_HALVINGS {
             for (k, &v) in scratch.involved.iter().enumerate() {
-                scratch.trial[v as usize] = z[v as usize] - scratch.gradient[k] * lambda;
+                scratch.trial[v as usize] =
+                    constrain(v, z[v as usize] - scratch.gradient[k] * lambda);
             }
             let trial_geometry = geometry_at(&scratch.trial);
             let trial_phi = objective(&trial_geometry, &scratch.trial, &scratch.involved);
@@ -220,5 +252,50 @@ mod tests {
         assert!(z[0].y - z[1].y > 0.002 + 0.004, "{z:?}");
         let total: Vec3 = z.iter().zip(&target).map(|(a, b)| *a - *b).sum();
         assert!(total.length() < 1e-12, "{total:?}");
+    }
+
+    #[test]
+    fn a_constrained_descent_keeps_every_trial_feasible_and_never_raises_its_objective() {
+        let barrier = Barrier {
+            thickness: 0.01,
+            support: 0.04,
+            separation: 0.1,
+        };
+        // a vertex 2 mm above a triangle that lies on a floor y ≥ 0 (the feasible set): the
+        // barrier would push the triangle down, the floor holds it, so the vertex goes up
+        let pairs = [ContactPair {
+            kind: PairKind::VertexTriangle,
+            vertices: [0, 1, 2, 3],
+            barrier,
+            friction: 0.0,
+            weight: 1.0,
+        }];
+        let target = vec![
+            Vec3::new(0.2, 0.002, 0.2),
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(1.0, 0.0, 0.0),
+            Vec3::new(0.0, 0.0, 1.0),
+        ];
+        let floor = |_: u32, p: Vec3| Vec3::new(p.x, p.y.max(0.0), p.z);
+        let mut z = target.clone();
+        let mut scratch = DescentScratch::tracing();
+        let out = barrier_descent_within(
+            &pairs,
+            &target,
+            &mut z,
+            &[false; 4],
+            1.0,
+            50,
+            &mut scratch,
+            &floor,
+        );
+        assert!(out.steps > 0);
+        for w in out.objective.windows(2) {
+            assert!(w[1] <= w[0], "{:?}", out.objective);
+        }
+        assert!(z[1..].iter().all(|p| p.y >= 0.0), "{z:?}");
+        // the unconstrained descent splits the separation between the two sides; here the
+        // triangle stays on the floor and the vertex takes all of it
+        assert!(z[0].y > 0.002 + 0.006, "{z:?}");
     }
 }

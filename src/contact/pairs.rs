@@ -154,9 +154,11 @@ pub struct ContactTopology {
     separation: Real,
     /// The largest reach `ξ + d̂` of any pair [m].
     pub max_reach: Real,
-    /// Hierarchies over the triangles and the edges (built at rest, refitted per query).
+    /// Hierarchies over the triangles, the edges and the vertices (built at rest, refitted
+    /// per query; the vertex tree only serves incremental queries).
     triangle_tree: Bvh,
     edge_tree: Bvh,
+    vertex_tree: Bvh,
 }
 
 impl ContactTopology {
@@ -175,6 +177,10 @@ impl ContactTopology {
         vertices.dedup();
         let membrane_thickness: Vec<Real> = model.membranes.iter().map(|m| m.thickness).collect();
         let max_thickness = membrane_thickness.iter().copied().fold(0.0, Real::max);
+        let vertex_points: Vec<Vec3> = vertices
+            .iter()
+            .map(|&v| model.rest_positions[v as usize])
+            .collect();
         ContactTopology {
             vertices,
             membrane_friction: model.membranes.iter().map(|m| m.friction).collect(),
@@ -185,6 +191,7 @@ impl ContactTopology {
             max_reach: max_thickness * (1.0 + support_factor),
             triangle_tree: Bvh::build(&centroids(&model.rest_positions, &triangles)),
             edge_tree: Bvh::build(&centroids(&model.rest_positions, &edges)),
+            vertex_tree: Bvh::build(&vertex_points),
             triangles,
             edges,
         }
@@ -225,13 +232,39 @@ impl ContactTopology {
     }
 
     /// [`ContactTopology::candidates`], keeping only the pairs for which `keep` (called with
-    /// the unscaled barrier, whose reach is the larger) returns a value, with that value — a
-    /// cheaper place to prune than after the rest-distance scaling, which costs a distance per
-    /// pair.
+    /// the pair's final barrier, after the rest-distance scaling) returns a value, with that
+    /// value.
     pub fn candidates_where(
         &mut self,
         boxes: &[Aabb],
         rest: &[Vec3],
+        keep: impl Fn(&ContactPair) -> Option<Real> + Sync,
+    ) -> Vec<(ContactPair, Real)> {
+        self.candidates_in(boxes, rest, None, keep)
+    }
+
+    /// The candidate pairs that have a vertex `v` with `renewed[v]` (indexed by vertex id),
+    /// filtered by `keep` as in [`ContactTopology::candidates_where`]: an incremental
+    /// re-query after only those vertices got new boxes. Every other pair's boxes are
+    /// unchanged, so the earlier list's pairs without a renewed vertex, together with these,
+    /// are exactly the candidates of the new boxes. Vertex–triangle pairs, then edge–edge
+    /// pairs, in a fixed order.
+    pub fn candidates_touching(
+        &mut self,
+        boxes: &[Aabb],
+        rest: &[Vec3],
+        renewed: &[bool],
+        keep: impl Fn(&ContactPair) -> Option<Real> + Sync,
+    ) -> Vec<(ContactPair, Real)> {
+        self.candidates_in(boxes, rest, Some(renewed), keep)
+    }
+
+    /// Candidates among all pairs (`renewed` = None) or those touching a renewed vertex.
+    fn candidates_in(
+        &mut self,
+        boxes: &[Aabb],
+        rest: &[Vec3],
+        renewed: Option<&[bool]>,
         keep: impl Fn(&ContactPair) -> Option<Real> + Sync,
     ) -> Vec<(ContactPair, Real)> {
         let r = self.max_reach;
@@ -247,12 +280,16 @@ impl ContactTopology {
             .collect();
         self.triangle_tree.refit(&tri_boxes);
         self.edge_tree.refit(&edge_boxes);
+        let is_renewed = |v: u32| renewed.is_none_or(|d| d[v as usize]);
+        let touches = |vs: &[u32]| vs.iter().any(|&v| is_renewed(v));
         let (triangle_tree, edge_tree) = (&self.triangle_tree, &self.edge_tree);
-        // vertex–triangle: each vertex's box grown by the reach against the triangle tree
-        let vt: Vec<(u32, u32)> = self
+        // vertex–triangle: each (renewed) vertex's box grown by the reach against the
+        // triangle tree
+        let mut vt: Vec<(u32, u32)> = self
             .vertices
             .par_iter()
             .enumerate()
+            .filter(|(_, &v)| is_renewed(v))
             .flat_map_iter(|(k, &v)| {
                 let query = boxes[v as usize].inflated(r);
                 let mut found = Vec::new();
@@ -260,14 +297,45 @@ impl ContactTopology {
                 found
             })
             .collect();
-        // edge–edge: each edge against the edge tree, each pair once (i < j)
-        let ee: Vec<(u32, u32)> = (0..self.edges.len() as u32)
+        if let Some(renewed) = renewed {
+            // triangles with a renewed vertex against the vertices that were not renewed
+            let vertex_boxes: Vec<Aabb> = self
+                .vertices
+                .par_iter()
+                .map(|&v| boxes[v as usize].inflated(r))
+                .collect();
+            self.vertex_tree.refit(&vertex_boxes);
+            let (vertices, vertex_tree) = (&self.vertices, &self.vertex_tree);
+            let mut from_triangles: Vec<(u32, u32)> = self
+                .triangles
+                .par_iter()
+                .enumerate()
+                .filter(|(_, t)| touches(&t[..]))
+                .flat_map_iter(|(t, _)| {
+                    let mut found = Vec::new();
+                    vertex_tree.query(&tri_boxes[t], &vertex_boxes, |k| {
+                        if !renewed[vertices[k as usize] as usize] {
+                            found.push((k, t as u32));
+                        }
+                    });
+                    found
+                })
+                .collect();
+            vt.append(&mut from_triangles);
+        }
+        // edge–edge: each (touching) edge against the edge tree, each pair once (i < j, or
+        // only from the touching side)
+        let edges = &self.edges;
+        let ee: Vec<(u32, u32)> = (0..edges.len() as u32)
             .into_par_iter()
+            .filter(|&i| touches(&edges[i as usize][..]))
             .flat_map_iter(|i| {
                 let mut found = Vec::new();
                 edge_tree.query(&edge_boxes[i as usize], &edge_boxes, |j| {
                     if j > i {
                         found.push((i, j));
+                    } else if j < i && !touches(&edges[j as usize][..]) {
+                        found.push((j, i)); // as the full query lists it
                     }
                 });
                 found
@@ -286,7 +354,6 @@ impl ContactTopology {
                 friction,
                 weight: 1.0,
             };
-            let value = keep(&pair)?;
             if ma == mb {
                 let rest_distance = pair.distance(rest);
                 let limit = 0.5 * rest_distance;
@@ -297,6 +364,7 @@ impl ContactTopology {
                     pair.barrier = barrier;
                 }
             }
+            let value = keep(&pair)?;
             Some((pair, value))
         };
         let mut pairs: Vec<(ContactPair, Real)> = vt
@@ -422,5 +490,44 @@ mod tests {
         assert!(topo.boxes_hold(&boxes, &x, Vec3::ZERO));
         x[7].y += 0.2e-3;
         assert!(!topo.boxes_hold(&boxes, &x, Vec3::ZERO));
+    }
+
+    #[test]
+    fn an_incremental_query_gives_the_full_query_of_the_new_boxes() {
+        let model = two_sheets(0.004);
+        let mut topo = ContactTopology::new(&model, 4.0, 0.1);
+        let rest = &model.rest_positions;
+        let mut boxes: Vec<Aabb> = rest
+            .iter()
+            .map(|&p| Aabb::of_points(&[p]).inflated(1e-3))
+            .collect();
+        let before = topo.candidates(&boxes, rest);
+        // some vertices of both sheets get new boxes (moved, larger)
+        let renewed: Vec<bool> = (0..rest.len()).map(|v| v % 7 == 3 || v == 30).collect();
+        for (v, b) in boxes.iter_mut().enumerate() {
+            if renewed[v] {
+                let p = rest[v] + Vec3::new(0.01, -0.002 * (v % 3) as Real, 0.004);
+                *b = Aabb::of_points(&[rest[v], p]).inflated(2e-3);
+            }
+        }
+        let key = |p: &ContactPair| (p.kind as u8, p.vertices);
+        let mut incremental: Vec<_> = before
+            .iter()
+            .filter(|p| !p.vertices.iter().any(|&v| renewed[v as usize]))
+            .map(key)
+            .collect();
+        let touching = topo.candidates_touching(&boxes, rest, &renewed, |_| Some(0.0));
+        assert!(touching
+            .iter()
+            .all(|(p, _)| p.vertices.iter().any(|&v| renewed[v as usize])));
+        incremental.extend(touching.iter().map(|(p, _)| key(p)));
+        let n = incremental.len();
+        incremental.sort_unstable();
+        incremental.dedup();
+        assert_eq!(incremental.len(), n, "a pair is found twice");
+        let mut full: Vec<_> = topo.candidates(&boxes, rest).iter().map(key).collect();
+        full.sort_unstable();
+        assert_eq!(incremental, full);
+        assert!(!touching.is_empty());
     }
 }

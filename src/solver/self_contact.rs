@@ -26,7 +26,7 @@
 use crate::contact::barrier::log_barrier_derivative;
 use crate::contact::clamp::{clamp_to_time_of_impact, ClampOutcome};
 use crate::contact::grid::Aabb;
-use crate::contact::local_step::{barrier_descent, DescentScratch};
+use crate::contact::local_step::{barrier_descent_within, DescentScratch};
 use crate::contact::pairs::{ContactPair, ContactTopology, PairGeometry, PairKind};
 use crate::contact::ContactParams;
 use crate::math::{Real, Vec3};
@@ -34,6 +34,7 @@ use crate::model::Model;
 use rayon::prelude::*;
 use std::time::Instant;
 
+use super::local::obstacle_clear_position;
 use super::StepTimings;
 
 /// State of self-contact across a step (module docs).
@@ -105,6 +106,10 @@ const STANDARD_GRAVITY: Real = 9.81;
 
 /// How many steps of predicted motion the query boxes cover.
 const LOOK_AHEAD_STEPS: Real = 3.0;
+
+/// The largest fraction of vertices that may have left their boxes for an incremental
+/// re-query ([`SelfContact::query`]); beyond it every box is renewed.
+const INCREMENTAL_FRACTION: Real = 0.25;
 
 /// Vertices per parallel work item of the per-vertex passes.
 const CHUNK: usize = 1024;
@@ -303,18 +308,53 @@ impl SelfContact {
     }
 
     /// New boxes around `sets` grown by the margin, and their candidate pairs. The boxes live
-    /// in the frame of `sets[0]` (= `safe`): every other set is moved by the difference of the
-    /// means first, so a common translation (a falling cloth) never leaves them.
+    /// in the frame of the query mean (that of `sets[0]` = `safe` at the last full query):
+    /// every set is moved by the difference of its mean first, so a common translation (a
+    /// falling cloth) never leaves them.
+    ///
+    /// Incremental: when only some vertices left their boxes (at most
+    /// [`INCREMENTAL_FRACTION`] of them), only those get new boxes, the pairs touching them are
+    /// dropped and queried again, and every other pair keeps its place and its distance bound
+    /// — a re-query costs the pairs that change, not all pairs.
     fn query(&mut self, model: &Model, sets: &[&[Vec3]]) {
         let clock = Instant::now();
         let margin = self.params.margin * self.topology.max_reach;
-        self.query_mean = mean_position(sets[0]);
+        let n = self.boxes.len();
+        let mut renewed: Option<Vec<bool>> = None;
+        if !self.pairs.is_empty() {
+            let shifts: Vec<Vec3> = sets
+                .iter()
+                .map(|s| mean_position(s) - self.query_mean)
+                .collect();
+            let boxes = &self.boxes;
+            let outside: Vec<bool> = (0..n)
+                .into_par_iter()
+                .map(|v| {
+                    let b = &boxes[v];
+                    sets.iter().zip(&shifts).any(|(s, &shift)| {
+                        let p = s[v] - shift;
+                        !(b.min.cmple(p).all() && p.cmple(b.max).all())
+                    })
+                })
+                .collect();
+            let count = outside.iter().filter(|&&o| o).count();
+            if (count as Real) <= INCREMENTAL_FRACTION * n as Real {
+                renewed = Some(outside);
+            }
+        }
+        if renewed.is_none() {
+            self.query_mean = mean_position(sets[0]);
+        }
         let shifts: Vec<Vec3> = sets
             .iter()
             .map(|s| mean_position(s) - self.query_mean)
             .collect();
+        let fresh = |v: usize| renewed.as_ref().is_none_or(|r| r[v]);
         self.boxes.par_iter_mut().enumerate().for_each(|(v, b)| {
-            let mut min = sets[0][v];
+            if !fresh(v) {
+                return;
+            }
+            let mut min = sets[0][v] - shifts[0];
             let mut max = min;
             for (s, shift) in sets[1..].iter().zip(&shifts[1..]) {
                 min = min.min(s[v] - *shift);
@@ -324,34 +364,61 @@ impl SelfContact {
         });
         // prune pairs that cannot come within reach while their vertices stay in their boxes:
         // the distance changes by at most the largest move inside a box of either primitive
-        let (safe, boxes, slack) = (&self.safe, &self.boxes, self.slack);
+        let (safe, boxes, slack, shift) = (sets[0], &self.boxes, self.slack, shifts[0]);
         let largest_move = |v: u32| {
-            let (p, b) = (safe[v as usize], &boxes[v as usize]);
+            let (p, b) = (safe[v as usize] - shift, &boxes[v as usize]);
             (p - b.min).max(b.max - p).length()
         };
-        let mut pairs = self
-            .topology
-            .candidates_where(boxes, &model.rest_positions, |p| {
-                let split = if p.kind == PairKind::VertexTriangle {
-                    1
-                } else {
-                    2
-                };
-                let (a, b) = p.vertices.split_at(split);
-                let reach_a = a.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
-                let reach_b = b.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
-                let d = p.distance(safe);
-                (d - reach_a - reach_b <= p.barrier.reach() + slack).then_some(d)
-            });
+        let keep = |p: &ContactPair| {
+            let split = if p.kind == PairKind::VertexTriangle {
+                1
+            } else {
+                2
+            };
+            let (a, b) = p.vertices.split_at(split);
+            let reach_a = a.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
+            let reach_b = b.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
+            let d = p.distance(safe);
+            (d - reach_a - reach_b <= p.barrier.reach() + slack).then_some(d)
+        };
+        let rest = &model.rest_positions;
+        let mut pairs = match &renewed {
+            None => self.topology.candidates_where(boxes, rest, keep),
+            Some(r) => self.topology.candidates_touching(boxes, rest, r, keep),
+        };
         // Eq. 47's weight per pair (ContactParams::stiffness)
         let scale = self.params.stiffness * self.time_step.powi(2) * STANDARD_GRAVITY;
         for (p, _) in &mut pairs {
             let b = p.barrier;
             p.weight = scale / -log_barrier_derivative(b.thickness, b.support);
         }
-        (self.pairs, self.clearance) = pairs.into_iter().unzip();
         let drift = &self.drift;
-        self.drift_at_clearance = self.pairs.par_iter().map(|p| drift_of(p, drift)).collect();
+        let (new_pairs, new_clearance): (Vec<ContactPair>, Vec<Real>) = pairs.into_iter().unzip();
+        let new_at: Vec<Real> = new_pairs.par_iter().map(|p| drift_of(p, drift)).collect();
+        match &renewed {
+            None => {
+                self.pairs = new_pairs;
+                self.clearance = new_clearance;
+                self.drift_at_clearance = new_at;
+            }
+            Some(r) => {
+                // keep the pairs without a renewed vertex, in their order, then the new ones
+                let kept: Vec<bool> = self
+                    .pairs
+                    .par_iter()
+                    .map(|p| !p.vertices.iter().any(|&v| r[v as usize]))
+                    .collect();
+                let mut k = 0;
+                self.pairs.retain(|_| (kept[k], k += 1).0);
+                k = 0;
+                self.clearance.retain(|_| (kept[k], k += 1).0);
+                k = 0;
+                self.drift_at_clearance.retain(|_| (kept[k], k += 1).0);
+                self.pairs.extend(new_pairs);
+                self.clearance.extend(new_clearance);
+                self.drift_at_clearance.extend(new_at);
+            }
+        }
         self.global_slack = Real::NEG_INFINITY;
         self.timings.broad_phase += clock.elapsed().as_secs_f64();
     }
@@ -375,15 +442,33 @@ impl SelfContact {
         if self.global_slack > 2.0 * (self.drift_since_slack + max_motion) {
             return Vec::new(); // nothing within reach anywhere (see `global_slack`)
         }
-        let (pairs, bound) = (&self.pairs, &self.reach_bound);
+        // one pass: the suspects, and G (below) over the others, whose bounds stay as they are
+        let (pairs, bound, slack) = (&self.pairs, &self.reach_bound, self.slack);
         let (clearance, at) = (&self.clearance, &self.drift_at_clearance);
-        let suspects: Vec<u32> = (0..pairs.len() as u32)
+        let rest_margin = |i: usize, base: Real| {
+            base - drift_of(&pairs[i], drift) - pairs[i].barrier.reach() - slack
+        };
+        let (suspects, slack_of_others): (Vec<u32>, Real) = (0..pairs.len())
             .into_par_iter()
-            .filter(|&i| {
-                let i = i as usize;
-                clearance[i] + at[i] - drift_of(&pairs[i], bound) <= distance(&pairs[i])
-            })
-            .collect();
+            .fold(
+                || (Vec::new(), Real::INFINITY),
+                |(mut suspects, g), i| {
+                    let base = clearance[i] + at[i];
+                    if base - drift_of(&pairs[i], bound) <= distance(&pairs[i]) {
+                        suspects.push(i as u32);
+                        (suspects, g)
+                    } else {
+                        (suspects, g.min(rest_margin(i, base)))
+                    }
+                },
+            )
+            .reduce(
+                || (Vec::new(), Real::INFINITY),
+                |(mut a, ga), (b, gb)| {
+                    a.extend(b);
+                    (a, ga.min(gb))
+                },
+            );
         // measure the suspects at `safe`: a fresh, tighter bound
         let measured: Vec<(Real, Real)> = suspects
             .par_iter()
@@ -393,23 +478,20 @@ impl SelfContact {
             })
             .collect();
         let mut live = Vec::with_capacity(suspects.len());
+        let mut global_slack = slack_of_others;
         for (&i, &(d, at)) in suspects.iter().zip(&measured) {
             let k = i as usize;
             self.clearance[k] = d;
             self.drift_at_clearance[k] = at;
-            if d + at - drift_of(&self.pairs[k], &self.reach_bound) <= distance(&self.pairs[k]) {
+            let p = &self.pairs[k];
+            if d + at - drift_of(p, &self.reach_bound) <= distance(p) {
                 live.push(i);
             }
+            // G over all pairs at `safe` (no motion), for the largest threshold in use
+            global_slack = global_slack
+                .min(d + at - drift_of(p, &self.drift) - p.barrier.reach() - self.slack);
         }
-        // G over all pairs at `safe` (no motion), for the largest threshold in use
-        let (pairs, drift, slack) = (&self.pairs, &self.drift, self.slack);
-        let (clearance, at) = (&self.clearance, &self.drift_at_clearance);
-        self.global_slack = (0..pairs.len())
-            .into_par_iter()
-            .map(|i| {
-                clearance[i] + at[i] - drift_of(&pairs[i], drift) - pairs[i].barrier.reach() - slack
-            })
-            .reduce(|| Real::INFINITY, Real::min);
+        self.global_slack = global_slack;
         self.drift_since_slack = 0.0;
         live
     }
@@ -451,7 +533,9 @@ impl SelfContact {
     }
 
     /// One local step on the global iterate `y` (module docs); returns the clamp outcomes.
-    pub fn local_step(&mut self, model: &Model, y: &mut [Vec3]) -> usize {
+    /// The descent keeps every vertex out of the rigid obstacles' clearance at `t1`, the end
+    /// of the step (`local::obstacle_clear_position`).
+    pub fn local_step(&mut self, model: &Model, y: &mut [Vec3], t1: Real) -> usize {
         self.ensure_boxes(model, y);
         self.target.copy_from_slice(y);
         let threshold = self.params.toi_threshold;
@@ -467,7 +551,8 @@ impl SelfContact {
             .map(|&i| pairs[i as usize])
             .filter(|p| p.distance(x) < p.barrier.reach() + slack)
             .collect();
-        let out = barrier_descent(
+        let constrain = |v: u32, p: Vec3| obstacle_clear_position(model, v as usize, p, t1);
+        let out = barrier_descent_within(
             &self.near,
             &self.target,
             y,
@@ -475,6 +560,11 @@ impl SelfContact {
             1.0,
             self.params.iterations,
             &mut self.descent,
+            if model.obstacles.is_empty() {
+                &|_, p| p
+            } else {
+                &constrain
+            },
         );
         self.active_pairs = out.active_pairs;
         self.timings.local += clock.elapsed().as_secs_f64();
