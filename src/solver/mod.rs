@@ -309,8 +309,12 @@ impl Solver {
         if let Some(contact) = self.self_contact.as_mut() {
             if last_local_step != report.iterations {
                 contact.local_step(model, &mut self.iterate, t1);
-                // record the obstacle contacts the local step ended on (for the residual)
-                local::project_obstacles(model, &mut self.iterate, &mut self.contacts, t1);
+                if contact.descent_moved {
+                    // record the obstacle contacts the local step ended on (for the residual)
+                    let clock = Instant::now();
+                    local::project_obstacles(model, &mut self.iterate, &mut self.contacts, t1);
+                    timings.local += clock.elapsed().as_secs_f64();
+                }
             }
             contact.apply_friction(model, &state.positions, &self.predicted, &mut self.iterate);
             report.clamped_vertices = contact.finish_step(model, &mut self.iterate);
@@ -366,7 +370,9 @@ impl Solver {
         if moved.is_finite() {
             if frequency > 0 && (k + 1) % frequency == 0 {
                 contact.local_step(model, &mut self.iterate, t1);
-                local::project_obstacles(model, &mut self.iterate, &mut self.contacts, t1);
+                if contact.descent_moved {
+                    local::project_obstacles(model, &mut self.iterate, &mut self.contacts, t1);
+                }
                 *last_local_step = k + 1;
             } else if frequency > 0 {
                 // between descents keep the iterate on the safe side

@@ -73,6 +73,8 @@ pub struct SelfContact {
     pub timings: StepTimings,
     /// Pairs within reach after the last local step.
     pub active_pairs: usize,
+    /// Whether the last local step's descent moved any vertex.
+    pub descent_moved: bool,
 }
 
 /// What [`SelfContact`] carries from one step to the next (a checkpoint's share of it): the
@@ -200,6 +202,7 @@ impl SelfContact {
             descent: DescentScratch::default(),
             timings: StepTimings::default(),
             active_pairs: 0,
+            descent_moved: false,
         })
     }
 
@@ -442,33 +445,15 @@ impl SelfContact {
         if self.global_slack > 2.0 * (self.drift_since_slack + max_motion) {
             return Vec::new(); // nothing within reach anywhere (see `global_slack`)
         }
-        // one pass: the suspects, and G (below) over the others, whose bounds stay as they are
-        let (pairs, bound, slack) = (&self.pairs, &self.reach_bound, self.slack);
+        let (pairs, bound) = (&self.pairs, &self.reach_bound);
         let (clearance, at) = (&self.clearance, &self.drift_at_clearance);
-        let rest_margin = |i: usize, base: Real| {
-            base - drift_of(&pairs[i], drift) - pairs[i].barrier.reach() - slack
-        };
-        let (suspects, slack_of_others): (Vec<u32>, Real) = (0..pairs.len())
+        let suspects: Vec<u32> = (0..pairs.len() as u32)
             .into_par_iter()
-            .fold(
-                || (Vec::new(), Real::INFINITY),
-                |(mut suspects, g), i| {
-                    let base = clearance[i] + at[i];
-                    if base - drift_of(&pairs[i], bound) <= distance(&pairs[i]) {
-                        suspects.push(i as u32);
-                        (suspects, g)
-                    } else {
-                        (suspects, g.min(rest_margin(i, base)))
-                    }
-                },
-            )
-            .reduce(
-                || (Vec::new(), Real::INFINITY),
-                |(mut a, ga), (b, gb)| {
-                    a.extend(b);
-                    (a, ga.min(gb))
-                },
-            );
+            .filter(|&i| {
+                let i = i as usize;
+                clearance[i] + at[i] - drift_of(&pairs[i], bound) <= distance(&pairs[i])
+            })
+            .collect();
         // measure the suspects at `safe`: a fresh, tighter bound
         let measured: Vec<(Real, Real)> = suspects
             .par_iter()
@@ -478,20 +463,23 @@ impl SelfContact {
             })
             .collect();
         let mut live = Vec::with_capacity(suspects.len());
-        let mut global_slack = slack_of_others;
         for (&i, &(d, at)) in suspects.iter().zip(&measured) {
             let k = i as usize;
             self.clearance[k] = d;
             self.drift_at_clearance[k] = at;
-            let p = &self.pairs[k];
-            if d + at - drift_of(p, &self.reach_bound) <= distance(p) {
+            if d + at - drift_of(&self.pairs[k], &self.reach_bound) <= distance(&self.pairs[k]) {
                 live.push(i);
             }
-            // G over all pairs at `safe` (no motion), for the largest threshold in use
-            global_slack = global_slack
-                .min(d + at - drift_of(p, &self.drift) - p.barrier.reach() - self.slack);
         }
-        self.global_slack = global_slack;
+        // G over all pairs at `safe` (no motion), for the largest threshold in use
+        let (pairs, drift, slack) = (&self.pairs, &self.drift, self.slack);
+        let (clearance, at) = (&self.clearance, &self.drift_at_clearance);
+        self.global_slack = (0..pairs.len())
+            .into_par_iter()
+            .map(|i| {
+                clearance[i] + at[i] - drift_of(&pairs[i], drift) - pairs[i].barrier.reach() - slack
+            })
+            .reduce(|| Real::INFINITY, Real::min);
         self.drift_since_slack = 0.0;
         live
     }
@@ -567,6 +555,7 @@ impl SelfContact {
             },
         );
         self.active_pairs = out.active_pairs;
+        self.descent_moved = out.steps > 0;
         self.timings.local += clock.elapsed().as_secs_f64();
 
         if out.steps > 0 {
