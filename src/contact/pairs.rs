@@ -225,20 +225,22 @@ impl ContactTopology {
     /// barrier in the rest state (a fine mesh with a large d̂); their thickness and support
     /// are scaled down so that the reach is half the rest distance.
     pub fn candidates(&mut self, boxes: &[Aabb], rest: &[Vec3]) -> Vec<ContactPair> {
-        self.candidates_where(boxes, rest, |_| Some(0.0))
+        self.candidates_where(boxes, rest, |_| (0.0, Real::NEG_INFINITY))
             .into_iter()
             .map(|(p, _)| p)
             .collect()
     }
 
-    /// [`ContactTopology::candidates`], keeping only the pairs for which `keep` (called with
-    /// the pair's final barrier, after the rest-distance scaling) returns a value, with that
-    /// value.
+    /// [`ContactTopology::candidates`], pruned: `keep(pair)` gives a value to store with the
+    /// pair and a lower bound of the pair's distance wherever its vertices can be; a pair whose
+    /// bound is beyond its barrier's reach is dropped. The bound is tested against the unscaled
+    /// barrier first (its reach is the larger), so the rest distance of the scaling is only
+    /// measured for the pairs that pass, and then against the scaled one.
     pub fn candidates_where(
         &mut self,
         boxes: &[Aabb],
         rest: &[Vec3],
-        keep: impl Fn(&ContactPair) -> Option<Real> + Sync,
+        keep: impl Fn(&ContactPair) -> (Real, Real) + Sync,
     ) -> Vec<(ContactPair, Real)> {
         self.candidates_in(boxes, rest, None, keep)
     }
@@ -254,7 +256,7 @@ impl ContactTopology {
         boxes: &[Aabb],
         rest: &[Vec3],
         renewed: &[bool],
-        keep: impl Fn(&ContactPair) -> Option<Real> + Sync,
+        keep: impl Fn(&ContactPair) -> (Real, Real) + Sync,
     ) -> Vec<(ContactPair, Real)> {
         self.candidates_in(boxes, rest, Some(renewed), keep)
     }
@@ -265,7 +267,7 @@ impl ContactTopology {
         boxes: &[Aabb],
         rest: &[Vec3],
         renewed: Option<&[bool]>,
-        keep: impl Fn(&ContactPair) -> Option<Real> + Sync,
+        keep: impl Fn(&ContactPair) -> (Real, Real) + Sync,
     ) -> Vec<(ContactPair, Real)> {
         let r = self.max_reach;
         let union = |vs: &[u32]| {
@@ -354,6 +356,10 @@ impl ContactTopology {
                 friction,
                 weight: 1.0,
             };
+            let (value, closest) = keep(&pair);
+            if closest > barrier.reach() {
+                return None;
+            }
             if ma == mb {
                 let rest_distance = pair.distance(rest);
                 let limit = 0.5 * rest_distance;
@@ -362,9 +368,11 @@ impl ContactTopology {
                     barrier.thickness *= scale;
                     barrier.support *= scale;
                     pair.barrier = barrier;
+                    if closest > barrier.reach() {
+                        return None;
+                    }
                 }
             }
-            let value = keep(&pair)?;
             Some((pair, value))
         };
         let mut pairs: Vec<(ContactPair, Real)> = vt
@@ -516,7 +524,8 @@ mod tests {
             .filter(|p| !p.vertices.iter().any(|&v| renewed[v as usize]))
             .map(key)
             .collect();
-        let touching = topo.candidates_touching(&boxes, rest, &renewed, |_| Some(0.0));
+        let touching =
+            topo.candidates_touching(&boxes, rest, &renewed, |_| (0.0, Real::NEG_INFINITY));
         assert!(touching
             .iter()
             .all(|(p, _)| p.vertices.iter().any(|&v| renewed[v as usize])));

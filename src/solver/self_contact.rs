@@ -382,7 +382,7 @@ impl SelfContact {
             let reach_a = a.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
             let reach_b = b.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
             let d = p.distance(safe);
-            (d - reach_a - reach_b <= p.barrier.reach() + slack).then_some(d)
+            (d, d - reach_a - reach_b - slack)
         };
         let rest = &model.rest_positions;
         let mut pairs = match &renewed {
