@@ -96,3 +96,58 @@ fn newton_pcg_solves_a_stiff_hanging_cloth_in_few_iterations() {
         "newton-pcg {newton} iterations, ppd {ppd}"
     );
 }
+
+/// Issue #10: on the `ci` preset of every built-in scene the scene's method reaches
+/// `force_tolerance` within `max_iterations` in every step (both as in `default`), and every
+/// step without self-contact (no pair within reach, no vertex clamped) ends solved: its final
+/// residual, after friction and the final CCD pass, is within the tolerance too. Steps with
+/// self-contact are not asserted solved: the paper's local step is not part of the global
+/// step's equations, so the barrier's push stays unbalanced (shooting-shell: 106 of 136 steps).
+#[test]
+fn every_ci_preset_reaches_the_tolerance_with_no_step_at_the_cap() {
+    use pericloth::io::read_stats;
+    use pericloth::run::{run_scene, RunOptions};
+    use pericloth::scene;
+    use std::sync::atomic::AtomicBool;
+    let count = |s: &pericloth::io::FrameStats, key: &str| s.extra[key].as_u64().unwrap();
+    for name in scene::builtin::names() {
+        let default = scene::load(name, &[]).unwrap().scene.solver;
+        let loaded = scene::load(name, &["quality=ci".to_string()]).unwrap();
+        let solver = loaded.scene.solver;
+        assert_eq!(
+            (solver.max_iterations, solver.force_tolerance),
+            (default.max_iterations, default.force_tolerance),
+            "{name}: ci changes the cap or the tolerance"
+        );
+        let dir = std::env::temp_dir().join(format!(
+            "pericloth-step-residual-{name}-{}",
+            std::process::id()
+        ));
+        let options = RunOptions {
+            out_dir: dir.clone(),
+            ..Default::default()
+        };
+        run_scene(&loaded, &options, &AtomicBool::new(false), &mut |_, _| {})
+            .unwrap_or_else(|e| panic!("{name}: {e}"));
+        let stats = read_stats(&dir.join("stats.jsonl")).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+        assert!(stats.len() > 1, "{name}");
+        for s in &stats[1..] {
+            assert_eq!(
+                count(s, "steps_at_cap"),
+                0,
+                "{name}: frame {}: steps at the cap",
+                s.frame
+            );
+            if count(s, "contact_pairs") == 0 && count(s, "clamped_vertices") == 0 {
+                assert_eq!(
+                    count(s, "steps_unsolved"),
+                    0,
+                    "{name}: frame {}: unsolved without self-contact (residual {})",
+                    s.frame,
+                    s.extra["force_residual"]
+                );
+            }
+        }
+    }
+}
