@@ -217,8 +217,9 @@ mod tests {
     use crate::contact::barrier::Barrier;
     use crate::contact::pairs::PairKind;
 
-    #[test]
-    fn a_vertex_inside_the_barrier_is_pushed_out_and_the_objective_never_rises() {
+    /// One vertex–triangle pair (ξ = 1 cm, d̂ = 4 cm) and the global step's positions: the
+    /// vertex 2 mm above the triangle.
+    fn vertex_over_triangle() -> ([ContactPair; 1], Vec<Vec3>) {
         let barrier = Barrier {
             thickness: 0.01,
             support: 0.04,
@@ -231,23 +232,30 @@ mod tests {
             friction: 0.0,
             weight: 1.0,
         }];
-        // the global step wants the vertex 2 mm above a free triangle
         let target = vec![
             Vec3::new(0.2, 0.002, 0.2),
             Vec3::new(0.0, 0.0, 0.0),
             Vec3::new(1.0, 0.0, 0.0),
             Vec3::new(0.0, 0.0, 1.0),
         ];
-        let mut z = target.clone();
-        let mut scratch = DescentScratch {
-            trace: true,
-            ..Default::default()
-        };
-        let out = barrier_descent(&pairs, &target, &mut z, &[false; 4], 1.0, 50, &mut scratch);
+        (pairs, target)
+    }
+
+    fn assert_non_increasing(out: &DescentOutcome) {
         assert!(out.steps > 0);
         for w in out.objective.windows(2) {
             assert!(w[1] <= w[0], "{:?}", out.objective);
         }
+    }
+
+    #[test]
+    fn a_vertex_inside_the_barrier_is_pushed_out_and_the_objective_never_rises() {
+        // the triangle is free
+        let (pairs, target) = vertex_over_triangle();
+        let mut z = target.clone();
+        let mut scratch = DescentScratch::tracing();
+        let out = barrier_descent(&pairs, &target, &mut z, &[false; 4], 1.0, 50, &mut scratch);
+        assert_non_increasing(&out);
         // pushed apart: vertex up, triangle down (momentum conserved: Σ c_k = 0)
         assert!(z[0].y - z[1].y > 0.002 + 0.004, "{z:?}");
         let total: Vec3 = z.iter().zip(&target).map(|(a, b)| *a - *b).sum();
@@ -256,26 +264,9 @@ mod tests {
 
     #[test]
     fn a_constrained_descent_keeps_every_trial_feasible_and_never_raises_its_objective() {
-        let barrier = Barrier {
-            thickness: 0.01,
-            support: 0.04,
-            separation: 0.1,
-        };
-        // a vertex 2 mm above a triangle that lies on a floor y ≥ 0 (the feasible set): the
-        // barrier would push the triangle down, the floor holds it, so the vertex goes up
-        let pairs = [ContactPair {
-            kind: PairKind::VertexTriangle,
-            vertices: [0, 1, 2, 3],
-            barrier,
-            friction: 0.0,
-            weight: 1.0,
-        }];
-        let target = vec![
-            Vec3::new(0.2, 0.002, 0.2),
-            Vec3::new(0.0, 0.0, 0.0),
-            Vec3::new(1.0, 0.0, 0.0),
-            Vec3::new(0.0, 0.0, 1.0),
-        ];
+        // the triangle lies on a floor y ≥ 0 (the feasible set): the barrier would push it
+        // down, the floor holds it, so the vertex goes up
+        let (pairs, target) = vertex_over_triangle();
         let floor = |_: u32, p: Vec3| Vec3::new(p.x, p.y.max(0.0), p.z);
         let mut z = target.clone();
         let mut scratch = DescentScratch::tracing();
@@ -289,10 +280,7 @@ mod tests {
             &mut scratch,
             &floor,
         );
-        assert!(out.steps > 0);
-        for w in out.objective.windows(2) {
-            assert!(w[1] <= w[0], "{:?}", out.objective);
-        }
+        assert_non_increasing(&out);
         assert!(z[1..].iter().all(|p| p.y >= 0.0), "{z:?}");
         // the unconstrained descent splits the separation between the two sides; here the
         // triangle stays on the floor and the vertex takes all of it
