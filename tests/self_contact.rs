@@ -76,7 +76,16 @@ fn local_step_never_increases_its_objective() {
     let kinematic = vec![false; y.len()];
     for stiffness in [1e-3, 1.0] {
         z.copy_from_slice(&y);
-        let out = barrier_descent(&pairs, &y, &mut z, &kinematic, stiffness, 30, &mut scratch);
+        let out = barrier_descent(
+            &pairs,
+            &y,
+            &mut z,
+            &kinematic,
+            stiffness,
+            30,
+            &mut scratch,
+            &|_, p| p,
+        );
         assert!(out.steps > 5 && out.active_pairs > 0, "{out:?}");
         for w in out.objective.windows(2) {
             assert!(w[1] <= w[0], "objective rose: {:?}", out.objective);

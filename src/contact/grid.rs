@@ -50,6 +50,12 @@ impl Aabb {
         self.min.cmple(other.max).all() && other.min.cmple(self.max).all()
     }
 
+    /// Whether the closed box holds `p`.
+    #[inline]
+    pub fn contains(&self, p: Vec3) -> bool {
+        self.min.cmple(p).all() && p.cmple(self.max).all()
+    }
+
     /// The smallest box holding both.
     #[inline]
     pub fn union(self, other: Self) -> Self {

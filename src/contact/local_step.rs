@@ -50,35 +50,11 @@ impl DescentScratch {
 
 const NONE: u32 = u32::MAX;
 
-/// Runs `iterations` descent steps on `z` (module docs).
-///
-/// Same as [`barrier_descent_within`] with no constraint.
-pub fn barrier_descent(
-    pairs: &[ContactPair],
-    target: &[Vec3],
-    z: &mut [Vec3],
-    kinematic: &[bool],
-    stiffness: Real,
-    iterations: usize,
-    scratch: &mut DescentScratch,
-) -> DescentOutcome {
-    barrier_descent_within(
-        pairs,
-        target,
-        z,
-        kinematic,
-        stiffness,
-        iterations,
-        scratch,
-        &|_, p| p,
-    )
-}
-
 /// Runs `iterations` descent steps on `z` (module docs), each trial position of a vertex `v`
 /// passed through `constrain(v, position)`: a projection onto the vertex's feasible set (the
 /// solver's rigid obstacles, so that the barrier never pushes cloth into an obstacle's
 /// clearance). The line search compares `Φ` at the constrained trials, so `Φ` still never
-/// rises: a projected gradient descent.
+/// rises: a projected gradient descent. Pass `&|_, p| p` for no constraint.
 ///
 /// # Arguments
 /// - `pairs` — the pairs that may come within reach during the descent.
@@ -88,7 +64,7 @@ pub fn barrier_descent(
 /// - `stiffness` — μ of Eq. 47, multiplying each pair's own [`ContactPair::weight`].
 /// - `constrain` — the feasible-set projection of a vertex's trial position.
 #[allow(clippy::too_many_arguments)]
-pub fn barrier_descent_within(
+pub fn barrier_descent(
     pairs: &[ContactPair],
     target: &[Vec3],
     z: &mut [Vec3],
@@ -254,7 +230,17 @@ mod tests {
         let (pairs, target) = vertex_over_triangle();
         let mut z = target.clone();
         let mut scratch = DescentScratch::tracing();
-        let out = barrier_descent(&pairs, &target, &mut z, &[false; 4], 1.0, 50, &mut scratch);
+        let free = |_: u32, p: Vec3| p;
+        let out = barrier_descent(
+            &pairs,
+            &target,
+            &mut z,
+            &[false; 4],
+            1.0,
+            50,
+            &mut scratch,
+            &free,
+        );
         assert_non_increasing(&out);
         // pushed apart: vertex up, triangle down (momentum conserved: Σ c_k = 0)
         assert!(z[0].y - z[1].y > 0.002 + 0.004, "{z:?}");
@@ -270,7 +256,7 @@ mod tests {
         let floor = |_: u32, p: Vec3| Vec3::new(p.x, p.y.max(0.0), p.z);
         let mut z = target.clone();
         let mut scratch = DescentScratch::tracing();
-        let out = barrier_descent_within(
+        let out = barrier_descent(
             &pairs,
             &target,
             &mut z,

@@ -212,10 +212,9 @@ impl ContactTopology {
     /// `shift` is subtracted from every position first (the boxes may follow a common
     /// translation: it changes no distance).
     pub fn boxes_hold(&self, boxes: &[Aabb], x: &[Vec3], shift: Vec3) -> bool {
-        self.vertices.par_iter().all(|&v| {
-            let (b, p) = (&boxes[v as usize], x[v as usize] - shift);
-            b.min.cmple(p).all() && p.cmple(b.max).all()
-        })
+        self.vertices
+            .par_iter()
+            .all(|&v| boxes[v as usize].contains(x[v as usize] - shift))
     }
 
     /// The candidate pairs for the per-vertex boxes `boxes` (indexed by vertex id; see the

@@ -210,15 +210,9 @@ impl FrameWriter {
             }
         }
         let pc2 = Self::open_pc2(dir, num_points, 0)?;
-        Ok(Self {
-            dir: dir.to_path_buf(),
-            format,
-            triangles,
-            num_points,
-            frame_rate,
-            pc2,
-            start_frame: 0,
-        })
+        Ok(Self::with_cache(
+            dir, format, triangles, num_points, frame_rate, pc2,
+        ))
     }
 
     /// Reopens the output of a run in `dir` to continue after `last_frame` (`run --resume`):
@@ -256,7 +250,21 @@ impl FrameWriter {
                 })?;
             }
         }
-        Ok(Self {
+        Ok(Self::with_cache(
+            dir, format, triangles, num_points, frame_rate, pc2,
+        ))
+    }
+
+    /// The writer over `dir` once its point cache is open.
+    fn with_cache(
+        dir: &Path,
+        format: MeshFormat,
+        triangles: Vec<[u32; 3]>,
+        num_points: usize,
+        frame_rate: f64,
+        pc2: Pc2Writer,
+    ) -> Self {
+        Self {
             dir: dir.to_path_buf(),
             format,
             triangles,
@@ -264,7 +272,7 @@ impl FrameWriter {
             frame_rate,
             pc2,
             start_frame: 0,
-        })
+        }
     }
 
     fn open_pc2(dir: &Path, num_points: usize, start_frame: usize) -> Result<Pc2Writer, IoError> {

@@ -65,7 +65,7 @@ pub fn project_obstacles(model: &Model, y: &mut [Vec3], contacts: &mut [Obstacle
 
 /// Vertex `v`'s position `p` pushed out of the thickened obstacles at time `t` (unchanged for
 /// a kinematic vertex or one that is clear): the feasible-set projection of the self-contact
-/// local step ([`crate::contact::local_step::barrier_descent_within`]).
+/// local step ([`crate::contact::local_step::barrier_descent`]).
 pub fn obstacle_clear_position(model: &Model, v: usize, p: Vec3, t: Real) -> Vec3 {
     let mut q = p;
     if !model.kinematic[v] {

@@ -308,13 +308,7 @@ impl Solver {
         }
         if let Some(contact) = self.self_contact.as_mut() {
             if last_local_step != report.iterations {
-                contact.local_step(model, &mut self.iterate, t1);
-                if contact.descent_moved {
-                    // record the obstacle contacts the local step ended on (for the residual)
-                    let clock = Instant::now();
-                    local::project_obstacles(model, &mut self.iterate, &mut self.contacts, t1);
-                    timings.local += clock.elapsed().as_secs_f64();
-                }
+                local_step_on(contact, model, &mut self.iterate, &mut self.contacts, t1);
             }
             contact.apply_friction(model, &state.positions, &self.predicted, &mut self.iterate);
             report.clamped_vertices = contact.finish_step(model, &mut self.iterate);
@@ -369,10 +363,7 @@ impl Solver {
         };
         if moved.is_finite() {
             if frequency > 0 && (k + 1) % frequency == 0 {
-                contact.local_step(model, &mut self.iterate, t1);
-                if contact.descent_moved {
-                    local::project_obstacles(model, &mut self.iterate, &mut self.contacts, t1);
-                }
+                local_step_on(contact, model, &mut self.iterate, &mut self.contacts, t1);
                 *last_local_step = k + 1;
             } else if frequency > 0 {
                 // between descents keep the iterate on the safe side
@@ -848,6 +839,24 @@ impl Solver {
              solver.time_step or a softer material",
             rest.x, rest.y, rest.z, self.iterate[bad], terms[bad].max_stretch
         ))
+    }
+}
+
+/// The self-contact local step on `y`, then, when its descent moved a vertex, the static
+/// obstacle projection at `t1` that records the contacts it ended on (for the residual; the
+/// descent already kept every vertex out of the obstacles' clearance). Timed as local.
+fn local_step_on(
+    contact: &mut SelfContact,
+    model: &Model,
+    y: &mut [Vec3],
+    contacts: &mut [local::ObstacleContact],
+    t1: Real,
+) {
+    contact.local_step(model, y, t1);
+    if contact.descent_moved {
+        let clock = Instant::now();
+        local::project_obstacles(model, y, contacts, t1);
+        contact.timings.local += clock.elapsed().as_secs_f64();
     }
 }
 

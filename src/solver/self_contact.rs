@@ -26,7 +26,7 @@
 use crate::contact::barrier::log_barrier_derivative;
 use crate::contact::clamp::{clamp_to_time_of_impact, ClampOutcome};
 use crate::contact::grid::Aabb;
-use crate::contact::local_step::{barrier_descent_within, DescentScratch};
+use crate::contact::local_step::{barrier_descent, DescentScratch};
 use crate::contact::pairs::{ContactPair, ContactTopology, PairGeometry, PairKind};
 use crate::contact::ContactParams;
 use crate::math::{Real, Vec3};
@@ -35,6 +35,7 @@ use rayon::prelude::*;
 use std::time::Instant;
 
 use super::local::obstacle_clear_position;
+use super::residual::STANDARD_GRAVITY;
 use super::StepTimings;
 
 /// State of self-contact across a step (module docs).
@@ -103,9 +104,6 @@ pub struct SelfContactState {
     pub drift_since_slack: Real,
 }
 
-/// The acceleration of [`ContactParams::stiffness`]'s unit [m/s²].
-const STANDARD_GRAVITY: Real = 9.81;
-
 /// How many steps of predicted motion the query boxes cover.
 const LOOK_AHEAD_STEPS: Real = 3.0;
 
@@ -161,6 +159,12 @@ fn mean_position(x: &[Vec3]) -> Vec3 {
         .map(|c| c.iter().copied().sum())
         .collect();
     partial.iter().copied().sum::<Vec3>() / x.len() as Real
+}
+
+/// Keeps the elements `i` of `v` with `kept[i]`, in order.
+fn retain_kept<T>(v: &mut Vec<T>, kept: &[bool]) {
+    let mut k = kept.iter();
+    v.retain(|_| *k.next().unwrap_or(&false));
 }
 
 /// `Σ_k values[v_k]` over the pair's four vertices.
@@ -323,21 +327,20 @@ impl SelfContact {
         let clock = Instant::now();
         let margin = self.params.margin * self.topology.max_reach;
         let n = self.boxes.len();
+        let means: Vec<Vec3> = sets.iter().map(|s| mean_position(s)).collect();
+        let shifts_from =
+            |origin: Vec3| -> Vec<Vec3> { means.iter().map(|&m| m - origin).collect() };
+        let mut shifts = shifts_from(self.query_mean);
         let mut renewed: Option<Vec<bool>> = None;
         if !self.pairs.is_empty() {
-            let shifts: Vec<Vec3> = sets
-                .iter()
-                .map(|s| mean_position(s) - self.query_mean)
-                .collect();
             let boxes = &self.boxes;
             let outside: Vec<bool> = (0..n)
                 .into_par_iter()
                 .map(|v| {
                     let b = &boxes[v];
-                    sets.iter().zip(&shifts).any(|(s, &shift)| {
-                        let p = s[v] - shift;
-                        !(b.min.cmple(p).all() && p.cmple(b.max).all())
-                    })
+                    sets.iter()
+                        .zip(&shifts)
+                        .any(|(s, &shift)| !b.contains(s[v] - shift))
                 })
                 .collect();
             let count = outside.iter().filter(|&&o| o).count();
@@ -346,12 +349,9 @@ impl SelfContact {
             }
         }
         if renewed.is_none() {
-            self.query_mean = mean_position(sets[0]);
+            self.query_mean = means[0];
+            shifts = shifts_from(self.query_mean);
         }
-        let shifts: Vec<Vec3> = sets
-            .iter()
-            .map(|s| mean_position(s) - self.query_mean)
-            .collect();
         let fresh = |v: usize| renewed.as_ref().is_none_or(|r| r[v]);
         self.boxes.par_iter_mut().enumerate().for_each(|(v, b)| {
             if !fresh(v) {
@@ -411,12 +411,9 @@ impl SelfContact {
                     .par_iter()
                     .map(|p| !p.vertices.iter().any(|&v| r[v as usize]))
                     .collect();
-                let mut k = 0;
-                self.pairs.retain(|_| (kept[k], k += 1).0);
-                k = 0;
-                self.clearance.retain(|_| (kept[k], k += 1).0);
-                k = 0;
-                self.drift_at_clearance.retain(|_| (kept[k], k += 1).0);
+                retain_kept(&mut self.pairs, &kept);
+                retain_kept(&mut self.clearance, &kept);
+                retain_kept(&mut self.drift_at_clearance, &kept);
                 self.pairs.extend(new_pairs);
                 self.clearance.extend(new_clearance);
                 self.drift_at_clearance.extend(new_at);
@@ -539,8 +536,7 @@ impl SelfContact {
             .map(|&i| pairs[i as usize])
             .filter(|p| p.distance(x) < p.barrier.reach() + slack)
             .collect();
-        let constrain = |v: u32, p: Vec3| obstacle_clear_position(model, v as usize, p, t1);
-        let out = barrier_descent_within(
+        let out = barrier_descent(
             &self.near,
             &self.target,
             y,
@@ -548,11 +544,7 @@ impl SelfContact {
             1.0,
             self.params.iterations,
             &mut self.descent,
-            if model.obstacles.is_empty() {
-                &|_, p| p
-            } else {
-                &constrain
-            },
+            &|v, p| obstacle_clear_position(model, v as usize, p, t1),
         );
         self.active_pairs = out.active_pairs;
         self.descent_moved = out.steps > 0;
