@@ -54,6 +54,17 @@ pub fn log_barrier_derivative(g: Real, support: Real) -> Real {
     }
 }
 
+/// `B″(g) ≥ 0`, for `g > 0`.
+#[inline]
+pub fn log_barrier_second_derivative(g: Real, support: Real) -> Real {
+    if g >= support {
+        0.0
+    } else {
+        let e = g - support;
+        -2.0 * (g / support).ln() - 4.0 * e / g + e * e / (g * g)
+    }
+}
+
 /// Gauss–Legendre nodes and weights on [−1, 1] (8 points; exact for degree 15).
 const GAUSS_NODES: [Real; 4] = [
     0.183_434_642_495_649_8,
@@ -180,6 +191,20 @@ mod tests {
         }
         assert_eq!(log_barrier(d_hat, d_hat), 0.0);
         assert_eq!(log_barrier_derivative(d_hat, d_hat), 0.0);
+    }
+
+    #[test]
+    fn barrier_second_derivative_matches_finite_differences_and_is_positive() {
+        let d_hat = 6e-3;
+        for &g in &[1e-4, 1e-3, 3e-3, 5.9e-3] {
+            let h = 1e-9;
+            let fd = (log_barrier_derivative(g + h, d_hat) - log_barrier_derivative(g - h, d_hat))
+                / (2.0 * h);
+            let exact = log_barrier_second_derivative(g, d_hat);
+            assert!(exact > 0.0, "{g}: {exact}");
+            assert!((fd - exact).abs() < 1e-5 * exact, "{g}: {fd} vs {exact}");
+        }
+        assert_eq!(log_barrier_second_derivative(d_hat, d_hat), 0.0);
     }
 
     #[test]

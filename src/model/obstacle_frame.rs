@@ -323,7 +323,8 @@ impl<'a> ObstacleFrame<'a> {
         cull: &mut PartCull,
     ) -> Option<Real> {
         let ends = ((self.t0, self.c0), (self.t1, self.c1));
-        self.first_contact_between(xi, a, b, length, ends, cull)
+        let tolerance = advancement_tolerance(self.obstacle.thickness + xi);
+        self.first_contact_between((xi, tolerance), a, b, length, ends, cull)
     }
 
     /// [`Obstacle::first_contact`] for a path within the step's end (`t0 = t1 =` the end).
@@ -334,15 +335,29 @@ impl<'a> ObstacleFrame<'a> {
         b: Vec3,
         cull: &mut PartCull,
     ) -> Option<Real> {
+        let tolerance = advancement_tolerance(self.obstacle.thickness + xi);
+        self.first_contact_at_end_within(xi, a, b, tolerance, cull)
+    }
+
+    /// [`first_contact_at_end`](Self::first_contact_at_end) that advances until the gap is
+    /// within `tolerance` (> 0) instead of a tenth of the clearance.
+    pub fn first_contact_at_end_within(
+        &self,
+        xi: Real,
+        a: Vec3,
+        b: Vec3,
+        tolerance: Real,
+        cull: &mut PartCull,
+    ) -> Option<Real> {
         let ends = ((self.t1, self.c1), (self.t1, self.c1));
-        self.first_contact_between(xi, a, b, (b - a).length(), ends, cull)
+        self.first_contact_between((xi, tolerance), a, b, (b - a).length(), ends, cull)
     }
 
     /// The arithmetic of [`Obstacle::first_contact`], with the cached transforms, the box
     /// bound deciding the first advancement step where it can, and culled compound parts.
     fn first_contact_between(
         &self,
-        xi: Real,
+        (xi, tolerance): (Real, Real),
         a: Vec3,
         b: Vec3,
         length: Real,
@@ -362,7 +377,6 @@ impl<'a> ObstacleFrame<'a> {
         };
         let rate = self.lipschitz * speed;
         let clearance = self.obstacle.thickness + xi;
-        let tolerance = advancement_tolerance(clearance);
         // the body-frame path stays within `speed` of its start; later static queries of the
         // vertex land within a few clearances of it
         cull.reach = cull.reach.max(2.0 * speed + 4.0 * clearance.abs());

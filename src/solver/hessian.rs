@@ -11,10 +11,21 @@
 //! dP_i = V_i ℍ⁺_i : (dM_i K_i⁻¹)                  (ℍ⁺ = ∂²Ψ/∂F², projected to PSD)
 //! ```
 //!
-//! and `H v = Σ_i J_iᵀ dP_i + Σ_i Σ_j ω_ij J_r,ijᵀ 2W̄ F⁻¹ (v_j − v_i)` with `J_i = ∂F_i/∂y`.
-//! Left out (so `H` is positive semi-definite, and exact at a stress-free configuration without
-//! bending): the second derivative of the normal times the stress, and the dependence of the
-//! bending residual `r̃ = F⁻¹e − ξ` on `F` (bending is weak; its `F⁻¹`-part is kept).
+//! and `H v = Σ_i J_iᵀ dP_i + Σ_i Σ_j ω_ij J_r,ijᵀ 2W̄ J_r,ij v` with `J_i = ∂F_i/∂y` and
+//! `J_r,ij` the Jacobian of the bending residual `r̃ = F⁻¹e − ξ` (Gauss–Newton: its second
+//! derivative times `r̃` is left out), through `e` and through `F`:
+//!
+//! ```text
+//! dr̃_ij = F⁻¹ (v_j − v_i) − F⁻¹ dF F⁻¹ e_ij
+//! J_rᵀ 2ω W̄ dr̃  → direct: ω D dr̃ at j, −ω D dr̃ at i;  through F: −ω D dr̃ (F⁻¹e)ᵀ
+//! summed:  δP_b = −D F⁻¹ T F⁻ᵀ + D F⁻¹ dF F⁻¹ S F⁻ᵀ,  T = Σ ω (v_j − v_i) eᵀ,  S = Σ ω e eᵀ
+//! ```
+//!
+//! with `D = 2F⁻ᵀW̄`. Left out (so `H` is positive semi-definite, and exact at a stress-free
+//! configuration): the second derivative of the normal times the stress and that of `r̃`.
+//! Leaving out the path through `F` as well costs Newton its quadratic convergence where
+//! bending and hourglass control carry the load (10–20 % error of `H v` on a cloth draped over
+//! a ball, the cloth's corners converging linearly at ~0.65 per iteration).
 //!
 //! **ℍ⁺ in the singular-value frame** (Teran et al. 2005; Smith et al. 2019). With
 //! `F = U Σ Vᵀ`, `dF̂ = Uᵀ dF V` and `ψ_a = ∂Ψ/∂σ_a`, `∂P̂/∂F̂` splits into a 3×3 block on the
@@ -45,6 +56,18 @@ pub struct VertexHessian {
     pub normal: Vec3,
     /// `1/|N_i|` (zero for a collapsed 1-ring).
     pub inv_normal_length: Real,
+    /// `F_i⁻¹` where bending or hourglass control acts (zero elsewhere).
+    pub inverse_deformation: Mat3,
+}
+
+/// What the gather of the Hessian product reads of vertex i: the gradient's terms, linearised,
+/// and `X_i = −D F⁻¹ dF F⁻¹`, applied to each bond `e_ij` (module docs).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct ProductTerms {
+    /// The linearised [`NeighborTerms`].
+    pub neighbor: NeighborTerms,
+    /// `X_i`.
+    pub residual_matrix: Mat3,
 }
 
 /// Pairs of principal directions, in the order of the `Vec3` slots.
@@ -90,6 +113,7 @@ impl VertexHessian {
             twist_difference,
             normal: Vec3::ZERO,
             inv_normal_length: 0.0,
+            inverse_deformation: Mat3::ZERO,
         }
     }
 
@@ -139,11 +163,15 @@ pub fn product_terms(
     neighbors: &[NeighborTerms],
     v: &[Vec3],
     i: usize,
-) -> NeighborTerms {
+) -> ProductTerms {
     let (yi, vi) = (y[i], v[i]);
     let bonds = model.bonds(i);
+    let h = &hessian[i];
+    let bending = h.inverse_deformation != Mat3::ZERO;
     let mut dm = Mat3::ZERO;
     let mut dv_sum = Vec3::ZERO;
+    // T = Σ ω (v_j − v_i) eᵀ, S = Σ ω e eᵀ, Σ ω e (module docs; bending only)
+    let (mut t_bonds, mut s_bonds, mut e_sum) = (Mat3::ZERO, Mat3::ZERO, Vec3::ZERO);
     for ((&j, &xi), &w) in model.bond_neighbor[bonds.clone()]
         .iter()
         .zip(&model.bond_rest[bonds.clone()])
@@ -152,8 +180,13 @@ pub fn product_terms(
         let dv = (v[j as usize] - vi) * w;
         dm += outer(dv, xi);
         dv_sum += dv;
+        if bending {
+            let e = y[j as usize] - yi;
+            t_bonds += outer(dv, e);
+            s_bonds += outer(e * w, e);
+            e_sum += e * w;
+        }
     }
-    let h = &hessian[i];
     let mut fan_difference = Vec3::ZERO;
     let has_normal = h.inv_normal_length > 0.0;
     let rest_normal = model.rest_normals[i];
@@ -170,7 +203,27 @@ pub fn product_terms(
         dm += outer(dn, rest_normal * w_perp);
     }
     let kinv = model.inverse_shape_tensor[i];
-    let dg = h.apply(&(dm * kinv)) * kinv;
+    let df = dm * kinv;
+    let mut dp = h.apply(&df);
+    let mut residual_matrix = Mat3::ZERO;
+    let mut direct_self = Vec3::ZERO;
+    if bending {
+        // δP_b and the direct terms through F (module docs)
+        let (beta, gamma) = (
+            model.bending_coefficient[i],
+            model.stabilization_coefficient[i],
+        );
+        let finv = h.inverse_deformation;
+        let finv_t = finv.transpose();
+        let d = finv_t * (2.0 * gamma)
+            + outer(finv_t * rest_normal, rest_normal * (2.0 * (beta - gamma)));
+        let d_finv = d * finv;
+        let q = d_finv * df * finv;
+        dp += (q * s_bonds - d_finv * t_bonds) * finv_t;
+        residual_matrix = -q;
+        direct_self = q * e_sum;
+    }
+    let dg = dp * kinv;
     let normal_gradient = if has_normal {
         let g = dg * (rest_normal * w_perp);
         (g - h.normal * h.normal.dot(g)) * h.inv_normal_length
@@ -178,13 +231,17 @@ pub fn product_terms(
         Vec3::ZERO
     };
     let c = neighbors[i].residual_block;
-    let self_gradient =
-        -(dg * model.bond_sum[i]) - c * dv_sum + fan_difference.cross(normal_gradient);
-    NeighborTerms {
-        bond_matrix: -dg,
-        residual_block: c,
-        normal_gradient,
-        self_gradient,
+    let self_gradient = -(dg * model.bond_sum[i]) - c * dv_sum
+        + direct_self
+        + fan_difference.cross(normal_gradient);
+    ProductTerms {
+        neighbor: NeighborTerms {
+            bond_matrix: -dg,
+            residual_block: c,
+            normal_gradient,
+            self_gradient,
+        },
+        residual_matrix,
     }
 }
 
@@ -193,11 +250,23 @@ pub fn product_terms(
 pub fn product_gather(
     model: &Model,
     y: &[Vec3],
-    terms: &[NeighborTerms],
+    terms: &[ProductTerms],
     v: &[Vec3],
     j: usize,
 ) -> Vec3 {
-    gather_bonds(model, y, v, j, &|i| &terms[i])
+    let mut product = gather_bonds(model, y, v, j, &|i| &terms[i].neighbor);
+    let bonds = model.bonds(j);
+    for (&i, &w) in model.bond_neighbor[bonds.clone()]
+        .iter()
+        .zip(&model.bond_weight[bonds])
+    {
+        let x = &terms[i as usize].residual_matrix;
+        if *x != Mat3::ZERO {
+            // ω X_i e_ij with e_ij = y_j − y_i
+            product += *x * ((y[j] - y[i as usize]) * w);
+        }
+    }
+    product
 }
 
 #[cfg(test)]
@@ -208,13 +277,13 @@ mod tests {
     use crate::solver::{elastic_gradient, vertex_terms_at};
 
     /// The Hessian product `∇²E v` of the module docs at `y`.
-    fn product(model: &Model, y: &[Vec3], v: &[Vec3]) -> Vec<Vec3> {
+    pub(super) fn product(model: &Model, y: &[Vec3], v: &[Vec3]) -> Vec<Vec3> {
         let n = y.len();
         let mut hessian = vec![VertexHessian::default(); n];
         let terms: Vec<NeighborTerms> = (0..n)
             .map(|i| newton_terms(model, y, i, &mut hessian[i]).0)
             .collect();
-        let product: Vec<NeighborTerms> = (0..n)
+        let product: Vec<ProductTerms> = (0..n)
             .map(|i| product_terms(model, y, &hessian, &terms, v, i))
             .collect();
         (0..n)
@@ -227,7 +296,7 @@ mod tests {
     }
 
     /// Deterministic pseudo-random displacements in [−1, 1]³.
-    fn displacement(n: usize, seed: u64) -> Vec<Vec3> {
+    pub(super) fn displacement(n: usize, seed: u64) -> Vec<Vec3> {
         let mut s = seed
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
@@ -240,11 +309,19 @@ mod tests {
         (0..n).map(|_| Vec3::new(next(), next(), next())).collect()
     }
 
-    /// A 7 × 7 cloth without bending or hourglass control, turned and moved rigidly.
-    fn rigidly_moved_rest() -> (Model, Vec<Vec3>) {
+    /// A 7 × 7 cloth, with or without bending and hourglass control, turned and moved rigidly.
+    fn rigidly_moved_rest(bending: bool) -> (Model, Vec<Vec3>) {
         let (mut model, _) = hanging_cloth_model(7, 500.0, 1.0, 0.2);
-        model.bending_coefficient.fill(0.0);
-        model.stabilization_coefficient.fill(0.0);
+        if bending {
+            // β of the same order as the hourglass coefficient γ of the model
+            let gamma = model.stabilization_coefficient.clone();
+            for (b, g) in model.bending_coefficient.iter_mut().zip(gamma) {
+                *b = 3.0 * g;
+            }
+        } else {
+            model.bending_coefficient.fill(0.0);
+            model.stabilization_coefficient.fill(0.0);
+        }
         let r = Mat3::from_axis_angle(Vec3::new(1.0, 2.0, 3.0).normalize(), 0.7);
         let y = model
             .rest_positions
@@ -256,7 +333,15 @@ mod tests {
 
     #[test]
     fn equals_the_exact_hessian_at_a_stress_free_state() {
-        let (model, y) = rigidly_moved_rest();
+        // with bending, exact only with the residual's path through F (module docs)
+        for bending in [false, true] {
+            check_against_finite_differences(bending);
+        }
+    }
+
+    fn check_against_finite_differences(bending: bool) {
+        let (model, y) = rigidly_moved_rest(bending);
+        assert_eq!(model.bending_coefficient[0] > 0.0, bending);
         let v = displacement(y.len(), 3);
         let hv = product(&model, &y, &v);
         let eps = 1e-6;
@@ -276,7 +361,7 @@ mod tests {
         for (j, (a, b)) in hv.iter().zip(&fd).enumerate() {
             assert!(
                 (*a - *b).length() <= 1e-5 * scale,
-                "vertex {j}: {a} vs finite differences {b} (scale {scale:e})"
+                "bending {bending}, vertex {j}: {a} vs finite differences {b} (scale {scale:e})"
             );
         }
     }

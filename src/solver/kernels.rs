@@ -208,6 +208,11 @@ fn evaluate<const ENERGY: bool, const HESSIAN: bool>(
         *hessian = VertexHessian::new(&mc.material, &svd, clamped, p_hat, volume);
         hessian.normal = if has_normal { normal } else { Vec3::ZERO };
         hessian.inv_normal_length = if has_normal { inv_normal_length } else { 0.0 };
+        hessian.inverse_deformation = if beta > 0.0 || gamma > 0.0 {
+            finv
+        } else {
+            Mat3::ZERO
+        };
     }
     let stress = stress_m * kinv;
     // ∂W/∂n = w⊥ G n̄, then through n = N/|N|.

@@ -30,6 +30,7 @@ pub mod kernels;
 mod local;
 pub mod method;
 mod newton;
+mod obstacle_barrier;
 mod persistent;
 mod projected_newton;
 pub mod residual;
@@ -293,15 +294,20 @@ impl Solver {
             }
         }
         let clock = Instant::now();
-        report.obstacle_contacts = local::apply_friction(
-            model,
-            &state.positions,
-            &self.predicted,
-            &mut self.iterate,
-            &self.contacts,
-            state.time,
-            t1,
-        );
+        // newton-pcg has friction against obstacles in its solve
+        report.obstacle_contacts = if self.params.method == SolverMethod::NewtonPcg {
+            self.contacts.iter().filter(|c| c.obstacle != 0).count()
+        } else {
+            local::apply_friction(
+                model,
+                &state.positions,
+                &self.predicted,
+                &mut self.iterate,
+                &self.contacts,
+                state.time,
+                t1,
+            )
+        };
         timings.local += clock.elapsed().as_secs_f64();
         if self.iterate.iter().any(|p| !p.is_finite()) {
             return Err(self.divergence(model, state.time));
@@ -316,7 +322,8 @@ impl Solver {
             timings += contact.timings;
         }
         let clock = Instant::now();
-        (report.force_residual, report.mean_force_residual) = self.measure_force_residual(model);
+        (report.force_residual, report.mean_force_residual) =
+            self.measure_force_residual(model, state);
         timings.global += clock.elapsed().as_secs_f64();
         let inv_h = 1.0 / h;
         state
@@ -357,7 +364,10 @@ impl Solver {
             SolverMethod::PpdAnderson => self.anderson_iteration(model),
             _ => self.chebyshev_or_descent_iteration(model),
         };
-        self.project_obstacles(model, state, t1);
+        // newton-pcg keeps its iterates out of the obstacles by its barrier
+        if self.params.method != SolverMethod::NewtonPcg {
+            self.project_obstacles(model, state, t1);
+        }
         let Some(contact) = self.self_contact.as_mut() else {
             return moved;
         };
@@ -725,13 +735,13 @@ impl Solver {
     /// diagnostics; the solver's state is that of a step begun and not advanced.
     pub fn predictor_force_residual(&mut self, model: &Model, state: &State) -> (Real, Real) {
         self.begin_step(model, state);
-        self.measure_force_residual(model)
+        self.measure_force_residual(model, state)
     }
 
     /// The force residual of the current iterate ([`residual`]): largest and mean relative value
     /// over the free vertices, with the obstacle reactions of the last projection and the
     /// self-contact barrier's push.
-    fn measure_force_residual(&mut self, model: &Model) -> (Real, Real) {
+    fn measure_force_residual(&mut self, model: &Model, state: &State) -> (Real, Real) {
         let h2 = self.params.time_step.powi(2);
         let n = self.iterate.len();
         self.pass_a(model);
@@ -753,6 +763,22 @@ impl Solver {
         if let Some(contact) = &self.self_contact {
             contact.add_barrier_forces(model, &self.iterate, &mut self.final_residual);
         }
+        // newton-pcg's obstacle barrier and friction are forces of its equations: no
+        // reaction is left free
+        let barrier = self.params.method == SolverMethod::NewtonPcg;
+        if barrier {
+            let (h, t1) = (self.params.time_step, state.time + self.params.time_step);
+            projected_newton::add_obstacle_forces(
+                &self.newton,
+                model,
+                state,
+                t1,
+                h,
+                &self.iterate,
+                &mut self.final_residual,
+            );
+        }
+        let none = local::ObstacleContact::default();
         let contacts = &self.contacts;
         let partial: Vec<(Real, Real)> = self
             .final_residual
@@ -763,7 +789,8 @@ impl Solver {
                     .enumerate()
                     .fold((0.0, 0.0), |(worst, sum), (k, r)| {
                         let j = c * CHUNK + k;
-                        let rho = residual::relative_residual(model, &contacts[j], *r, h2, j);
+                        let c = if barrier { &none } else { &contacts[j] };
+                        let rho = residual::relative_residual(model, c, *r, h2, j);
                         (max_or_nan(worst, rho), sum + rho)
                     })
             })

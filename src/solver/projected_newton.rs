@@ -6,18 +6,21 @@
 //!   matrix-free by two gathers per CG iteration; the preconditioner is the paper's 3×3 blocks
 //!   `D_i = m_i I + h² Σ_j A_ij` (Eq. 43), inverted. Forcing term (Eisenstat–Walker):
 //!   `‖r − (M + h² H) p‖ ≤ min(½, √(‖r‖/‖r₀‖)) ‖r‖` with `r₀` the step's first residual.
-//! - Obstacles: an active set from the last swept projection — a vertex on an obstacle that
-//!   `r` pushes into moves in its tangent plane only.
-//! - Step: Armijo backtracking on `G` along the path projected out of the obstacles
-//!   (`project_obstacles_swept`); the trial's pass A (SVD, stresses, energy, Hessian data) is
-//!   what the next iteration needs, so an accepted full step costs no extra pass.
+//! - Obstacles: in the potential, as the log barrier of [`super::obstacle_barrier`] (energy,
+//!   gradient and a PSD 3×3 Hessian block per vertex, the block also in the preconditioner);
+//!   the iterate is not projected, and the obstacle contacts that friction and the residual's
+//!   reaction read are the vertices whose barrier acts.
+//! - Step: Armijo backtracking on `G`, from the largest fraction of the step that keeps every
+//!   vertex's barrier gap above a tenth of its value (`obstacle_barrier::step_bound`); the
+//!   trial's pass A (SVD, stresses, energy, Hessian data, barrier) is what the next iteration
+//!   needs, so an accepted full step costs no extra pass.
 //! - Stops (in `Solver::step`) when the force residual of [`super::residual`] is below
 //!   `solver.force_tolerance`; this iteration measures it first and returns without moving.
 
-use super::hessian::{product_gather, product_terms};
+use super::hessian::{product_gather, product_terms, ProductTerms};
 use super::kernels::{self, NeighborTerms, VertexHessian};
-use super::local::{self, ObstacleContact};
 use super::method::dot;
+use super::obstacle_barrier::{self, Lag, ObstacleTerm};
 use super::residual::relative_residual;
 use super::{max_change, max_or_nan, residual_and_block, Solver, CHUNK};
 use crate::math::{Real, Sym3, Vec3};
@@ -34,9 +37,14 @@ const ARMIJO: Real = 1e-4;
 /// Buffers of the projected Newton method (allocated on its first use).
 #[derive(Default)]
 pub struct NewtonScratch {
-    /// Pass A at `terms_at`: Hessian data and per-vertex energy `W_i`.
+    /// Pass A at `terms_at`: Hessian data, per-vertex energy `W_i` and the obstacle barrier.
     hessian: Vec<VertexHessian>,
     energy: Vec<Real>,
+    obstacle: Vec<ObstacleTerm>,
+    /// The friction of the step (`obstacle_barrier::Lag`), and whether it is still to be
+    /// taken from the barrier at the step's start.
+    lags: Vec<Lag>,
+    lag_pending: bool,
     /// The positions the current pass A was evaluated at.
     terms_at: Vec<Vec3>,
     /// The trial point's pass A.
@@ -45,8 +53,8 @@ pub struct NewtonScratch {
     trial_blocks: Vec<Sym3>,
     trial_hessian: Vec<VertexHessian>,
     trial_energy: Vec<Real>,
-    trial_contacts: Vec<ObstacleContact>,
-    /// `r = −∇G` (active-set projected), the preconditioner `D⁻¹`, and the CG vectors.
+    trial_obstacle: Vec<ObstacleTerm>,
+    /// `r = −∇G`, the preconditioner `D⁻¹`, and the CG vectors.
     gradient: Vec<Vec3>,
     preconditioner: Vec<Sym3>,
     x: Vec<Vec3>,
@@ -54,9 +62,7 @@ pub struct NewtonScratch {
     z: Vec<Vec3>,
     p: Vec<Vec3>,
     hp: Vec<Vec3>,
-    product: Vec<NeighborTerms>,
-    /// The active set: the contact normal a vertex may not move along (zero: free).
-    constrained: Vec<Vec3>,
+    product: Vec<ProductTerms>,
     /// `‖r₀‖` of the step (the forcing term's scale; 0 until its first iteration).
     initial_norm: Real,
 }
@@ -69,13 +75,16 @@ impl NewtonScratch {
         *self = NewtonScratch {
             hessian: vec![VertexHessian::default(); n],
             energy: vec![0.0; n],
+            obstacle: vec![ObstacleTerm::default(); n],
+            lags: vec![Lag::default(); n],
+            lag_pending: false,
             terms_at: Vec::new(),
             trial: vec![Vec3::ZERO; n],
             trial_terms: vec![NeighborTerms::default(); n],
             trial_blocks: vec![Sym3::ZERO; n],
             trial_hessian: vec![VertexHessian::default(); n],
             trial_energy: vec![0.0; n],
-            trial_contacts: vec![ObstacleContact::default(); n],
+            trial_obstacle: vec![ObstacleTerm::default(); n],
             gradient: vec![Vec3::ZERO; n],
             preconditioner: vec![Sym3::ZERO; n],
             x: vec![Vec3::ZERO; n],
@@ -83,8 +92,7 @@ impl NewtonScratch {
             z: vec![Vec3::ZERO; n],
             p: vec![Vec3::ZERO; n],
             hp: vec![Vec3::ZERO; n],
-            product: vec![NeighborTerms::default(); n],
-            constrained: vec![Vec3::ZERO; n],
+            product: vec![ProductTerms::default(); n],
             initial_norm: 0.0,
         };
     }
@@ -92,6 +100,8 @@ impl NewtonScratch {
     /// A new step: the forcing term's scale is the step's first residual.
     pub fn begin_step(&mut self) {
         self.initial_norm = 0.0;
+        self.lag_pending = true;
+        self.terms_at.clear();
     }
 }
 
@@ -117,23 +127,32 @@ fn newton_pass_a(
         });
 }
 
-/// `G(y) = Σ ½ m ‖y − ỹ‖² + h² Σ W_i` from per-vertex energies, summed per fixed chunk and
-/// then in chunk order (the same bits on any thread count).
-fn potential(model: &Model, predicted: &[Vec3], y: &[Vec3], energy: &[Real], h2: Real) -> Real {
+/// `G(y) = Σ ½ m ‖y − ỹ‖² + h² Σ (W_i + E_i)` from per-vertex energies and obstacle barriers,
+/// summed per fixed chunk and then in chunk order (the same bits on any thread count).
+fn potential(
+    model: &Model,
+    predicted: &[Vec3],
+    y: &[Vec3],
+    energy: &[Real],
+    obstacle: &[ObstacleTerm],
+    h2: Real,
+) -> Real {
     let partial: Vec<Real> = energy
         .par_chunks(CHUNK)
+        .zip(obstacle.par_chunks(CHUNK))
         .enumerate()
-        .map(|(c, es)| {
+        .map(|(c, (es, os))| {
             es.iter()
+                .zip(os)
                 .enumerate()
-                .map(|(k, e)| {
+                .map(|(k, (e, o))| {
                     let i = c * CHUNK + k;
                     let inertia = if model.kinematic[i] {
                         0.0
                     } else {
                         0.5 * model.masses[i] * (y[i] - predicted[i]).length_squared()
                     };
-                    inertia + h2 * e
+                    inertia + h2 * (e + o.energy)
                 })
                 .sum::<Real>()
         })
@@ -162,8 +181,24 @@ impl Solver {
         t1: Real,
         h2: Real,
     ) -> Real {
+        let frames = obstacle_barrier::frames(model, state.time, t1);
+        let h = self.params.time_step;
+        // friction lagged once per step, from the barrier's normal forces at its start (a
+        // function of the state, so a resumed run needs nothing more)
+        if s.lag_pending {
+            s.lag_pending = false;
+            let start = &state.positions;
+            s.lags.fill(Lag::default());
+            obstacle_barrier::terms(model, &frames, start, &s.lags, h, &mut s.trial_obstacle);
+            s.lags
+                .par_iter_mut()
+                .zip(s.trial_obstacle.par_iter())
+                .enumerate()
+                .for_each(|(j, (l, o))| *l = obstacle_barrier::lag(&frames, o, start[j]));
+        }
         // pass A at the iterate, unless the accepted trial of the last iteration is it
         if s.terms_at.as_slice() != self.iterate.as_slice() {
+            obstacle_barrier::terms(model, &frames, &self.iterate, &s.lags, h, &mut s.obstacle);
             newton_pass_a(
                 model,
                 &self.iterate,
@@ -174,33 +209,34 @@ impl Solver {
             );
             s.terms_at.clone_from(&self.iterate);
         }
-        // pass B: r = −∇G, the active set, the preconditioner and the force residual
+        // the obstacle contacts of the iterate: where a barrier acts
+        self.contacts
+            .par_iter_mut()
+            .zip(s.obstacle.par_iter())
+            .for_each(|(c, o)| *c = o.contact);
+        // pass B: r = −∇G, the preconditioner and the force residual (the barrier's push
+        // included, so no reaction is left free)
         let (y, predicted) = (&self.iterate, &self.predicted);
-        let (terms, blocks, contacts) = (&self.neighbor_terms, &self.blocks, &self.contacts);
+        let (terms, blocks, obstacle) = (&self.neighbor_terms, &self.blocks, &s.obstacle);
+        let free = Default::default();
         let worst = s
             .gradient
             .par_chunks_mut(CHUNK)
             .zip(s.preconditioner.par_chunks_mut(CHUNK))
-            .zip(s.constrained.par_chunks_mut(CHUNK))
             .enumerate()
-            .map(|(c, ((gs, ps), ns))| {
+            .map(|(c, (gs, ps))| {
                 let mut worst: Real = 0.0;
-                for (k, ((g, p), nrm)) in gs.iter_mut().zip(ps).zip(ns).enumerate() {
+                for (k, (g, p)) in gs.iter_mut().zip(ps).enumerate() {
                     let j = c * CHUNK + k;
                     if model.kinematic[j] {
-                        (*g, *p, *nrm) = (Vec3::ZERO, Sym3::ZERO, Vec3::ZERO);
+                        (*g, *p) = (Vec3::ZERO, Sym3::ZERO);
                         continue;
                     }
                     let (r, block) = residual_and_block(model, terms, blocks, predicted, y, h2, j);
-                    worst = max_or_nan(worst, relative_residual(model, &contacts[j], r, h2, j));
-                    let contact = &contacts[j];
-                    *nrm = if contact.obstacle != 0 && r.dot(contact.normal) < 0.0 {
-                        contact.normal
-                    } else {
-                        Vec3::ZERO
-                    };
-                    *g = r - *nrm * nrm.dot(r);
-                    *p = block.inverse();
+                    let o = &obstacle[j];
+                    *g = r - o.gradient * h2;
+                    worst = max_or_nan(worst, relative_residual(model, &free, *g, h2, j));
+                    *p = (block + o.hessian * h2).inverse();
                 }
                 worst
             })
@@ -213,7 +249,7 @@ impl Solver {
             return 0.0;
         }
 
-        // PCG on (M + h² H) x = r, in the active set's subspace
+        // PCG on (M + h² H) x = r
         let r_norm = dot(&s.gradient, &s.gradient).sqrt();
         if s.initial_norm == 0.0 {
             s.initial_norm = r_norm;
@@ -259,18 +295,8 @@ impl Solver {
         if s.x.iter().all(|d| *d == Vec3::ZERO) {
             s.x.copy_from_slice(&s.z); // no CG step taken: the preconditioned residual
         }
-        // a free vertex resting on an obstacle does not step into it (the projection would
-        // clip that part of the step and stall the iteration)
-        let contacts = &self.contacts;
-        s.x.par_iter_mut().enumerate().for_each(|(j, x)| {
-            let c = &contacts[j];
-            if c.obstacle != 0 {
-                *x -= c.normal * x.dot(c.normal).min(0.0);
-            }
-        });
-
-        // Armijo backtracking along the path projected out of the obstacles
-        let g0 = potential(model, predicted, &self.iterate, &s.energy, h2);
+        // Armijo backtracking from the largest step that keeps the barrier gaps
+        let g0 = potential(model, predicted, &self.iterate, &s.energy, &s.obstacle, h2);
         let slope = dot(&s.gradient, &s.x); // −∇G·x > 0
         if slope.is_nan() || slope <= 0.0 {
             return 0.0;
@@ -279,21 +305,13 @@ impl Solver {
         // energy terms cancel near rest: ~1e-11 of G seen): the energy cannot judge the step,
         // so the full step is taken
         let blind = slope <= 1e-9 * g0.abs();
-        let mut t = 1.0;
+        let mut t = obstacle_barrier::step_bound(model, &frames, &self.iterate, &s.x);
         for _ in 0..MAX_BACKTRACKS {
             s.trial
                 .par_iter_mut()
                 .zip(self.iterate.par_iter().zip(s.x.par_iter()))
                 .for_each(|(q, (y, d))| *q = *y + *d * t);
-            s.trial_contacts.copy_from_slice(&self.contacts);
-            local::project_obstacles_swept(
-                model,
-                &state.positions,
-                &mut s.trial,
-                &mut s.trial_contacts,
-                state.time,
-                t1,
-            );
+            obstacle_barrier::terms(model, &frames, &s.trial, &s.lags, h, &mut s.trial_obstacle);
             newton_pass_a(
                 model,
                 &s.trial,
@@ -302,11 +320,22 @@ impl Solver {
                 &mut s.trial_hessian,
                 &mut s.trial_energy,
             );
-            let g = potential(model, predicted, &s.trial, &s.trial_energy, h2);
+            let g = potential(
+                model,
+                predicted,
+                &s.trial,
+                &s.trial_energy,
+                &s.trial_obstacle,
+                h2,
+            );
             if blind || g <= g0 - ARMIJO * t * slope {
                 let moved = max_change(&self.iterate, &s.trial);
                 self.iterate.copy_from_slice(&s.trial);
-                std::mem::swap(&mut self.contacts, &mut s.trial_contacts);
+                std::mem::swap(&mut s.obstacle, &mut s.trial_obstacle);
+                self.contacts
+                    .par_iter_mut()
+                    .zip(s.obstacle.par_iter())
+                    .for_each(|(c, o)| *c = o.contact);
                 std::mem::swap(&mut self.neighbor_terms, &mut s.trial_terms);
                 std::mem::swap(&mut self.blocks, &mut s.trial_blocks);
                 std::mem::swap(&mut s.hessian, &mut s.trial_hessian);
@@ -319,7 +348,7 @@ impl Solver {
         0.0
     }
 
-    /// `hp = (M + h² H) p` in the active set's subspace (kinematic rows zero).
+    /// `hp = (M + h² (H + H_obstacles)) p` (kinematic rows zero).
     fn apply_newton_system(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
         let y = &self.iterate;
         let (hessian, terms, p) = (&s.hessian, &self.neighbor_terms, &s.p);
@@ -331,7 +360,7 @@ impl Solver {
                     *t = product_terms(model, y, hessian, terms, p, c * CHUNK + k);
                 }
             });
-        let (product, constrained) = (&s.product, &s.constrained);
+        let (product, obstacle) = (&s.product, &s.obstacle);
         s.hp.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
             for (k, hp) in out.iter_mut().enumerate() {
                 let j = c * CHUNK + k;
@@ -339,20 +368,39 @@ impl Solver {
                     *hp = Vec3::ZERO;
                     continue;
                 }
-                let v = p[j] * model.masses[j] + product_gather(model, y, product, p, j) * h2;
-                let nrm = constrained[j];
-                *hp = v - nrm * nrm.dot(v);
+                *hp = p[j] * model.masses[j]
+                    + (product_gather(model, y, product, p, j) + obstacle[j].hessian * p[j]) * h2;
             }
         });
     }
 }
 
-/// `z = D⁻¹ r` in the active set's subspace.
-fn apply_preconditioner(s: &mut NewtonScratch) {
-    let (r, dinv, constrained) = (&s.cg_residual, &s.preconditioner, &s.constrained);
-    s.z.par_iter_mut().enumerate().for_each(|(j, z)| {
-        let v = dinv[j] * r[j];
-        let nrm = constrained[j];
-        *z = v - nrm * nrm.dot(v);
+/// Adds the obstacles' barrier and lagged friction at `y` to the step residuals `r` (`−h²`
+/// times their gradient), as the last iteration saw them.
+pub(super) fn add_obstacle_forces(
+    s: &NewtonScratch,
+    model: &Model,
+    state: &State,
+    t1: Real,
+    h: Real,
+    y: &[Vec3],
+    r: &mut [Vec3],
+) {
+    let frames = obstacle_barrier::frames(model, state.time, t1);
+    if frames.is_empty() {
+        return;
+    }
+    let none = Lag::default();
+    r.par_iter_mut().enumerate().for_each(|(j, r)| {
+        let lag = s.lags.get(j).unwrap_or(&none);
+        *r -= obstacle_barrier::vertex_term(model, &frames, y[j], j, lag, h).gradient * (h * h);
     });
+}
+
+/// `z = D⁻¹ r`.
+fn apply_preconditioner(s: &mut NewtonScratch) {
+    let (r, dinv) = (&s.cg_residual, &s.preconditioner);
+    s.z.par_iter_mut()
+        .enumerate()
+        .for_each(|(j, z)| *z = dinv[j] * r[j]);
 }

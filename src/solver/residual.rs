@@ -15,7 +15,9 @@
 //! reported relative to the weight at standard gravity, `ρ_i / (h² m_i g₀)` with
 //! `g₀ = 9.81 m/s²` (so scenes with scaled or no gravity share the scale): 1 means an
 //! unbalanced force as large as the vertex's weight. `solver.force_tolerance` bounds the
-//! largest of them.
+//! largest of them. Under `newton-pcg` the obstacles are a barrier with friction in the step's
+//! equations (`super::obstacle_barrier`): their forces are added to `r_i` and no reaction is
+//! left free (`ρ_i = |r_i|`).
 
 use super::local::ObstacleContact;
 use crate::math::{Real, Vec3};
