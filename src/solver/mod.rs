@@ -391,6 +391,9 @@ impl Solver {
         self.predict(model, state, t1);
         self.iterate.copy_from_slice(&self.predicted);
         self.project_obstacles(model, state, t1);
+        if self.params.method == SolverMethod::NewtonPcg {
+            self.keep_clear_predictions(model, state, t1);
+        }
         if let Some(contact) = self.self_contact.as_mut() {
             contact.begin_step(model, &state.positions, &self.predicted);
         }
@@ -519,6 +522,32 @@ impl Solver {
     }
 
     /// Swept obstacle projection of the iterate over the step from `state` to `t1`.
+    /// `newton-pcg` starts a vertex that the projection moved from the way to its prediction,
+    /// as far as the barrier's step bound allows, where its start is clear of the obstacles at
+    /// the step's end (`obstacle_barrier`): the projection would move a loaded vertex resting
+    /// inside the clearance back out to it, a disturbance that the first iterations undo (~50
+    /// weights per step at cloth-on-table's edge).
+    fn keep_clear_predictions(&mut self, model: &Model, state: &State, t1: Real) {
+        let frames = obstacle_barrier::frames(model, state.time, t1);
+        let (start, predicted) = (&state.positions, &self.predicted);
+        self.iterate
+            .par_iter_mut()
+            .zip(self.contacts.par_iter_mut())
+            .enumerate()
+            .for_each(|(j, (y, c))| {
+                if c.obstacle == 0 || model.kinematic[j] {
+                    return;
+                }
+                let (a, b) = (start[j], predicted[j]);
+                if obstacle_barrier::is_clear(model, &frames, a, j) {
+                    let keep = obstacle_barrier::INITIAL_KEEP;
+                    let t = obstacle_barrier::vertex_step_bound(model, &frames, j, a, b - a, keep);
+                    *y = a + (b - a) * t;
+                    *c = local::ObstacleContact::default();
+                }
+            });
+    }
+
     fn project_obstacles(&mut self, model: &Model, state: &State, t1: Real) {
         local::project_obstacles_swept(
             model,

@@ -48,8 +48,15 @@ pub const SUPPORT: Real = 0.5;
 pub const LOAD: Real = 10.0;
 /// The fraction of its gap a trial step may leave a vertex.
 pub const KEEP: Real = 0.1;
-/// `ε_v` [m/s]: the sliding speed below which friction is a spring (module docs).
-pub const STATIC_SPEED: Real = 1e-3;
+/// The fraction of its gap the initial iterate of a step leaves a vertex (a smaller one lets
+/// a loaded vertex's gap shrink tenfold per step, until its barrier takes ~20 iterations to
+/// push it back: 8e4 weights on cloth-on-table's top).
+pub const INITIAL_KEEP: Real = 0.9;
+/// `ε_v` [m/s]: the sliding speed below which friction is a spring (module docs). At 1 mm/s
+/// the spring is ~1e4 × stiffer than a vertex's inertia at h = 1 ms and cloth-on-table left
+/// 195 of 510 steps at the cap (12 at 10 mm/s, with its drape within 0.3 mm of the
+/// projection's post-solve friction).
+pub const STATIC_SPEED: Real = 1e-2;
 
 /// The frozen friction of one vertex for one Newton iteration (module docs).
 #[derive(Clone, Copy, Debug, Default)]
@@ -214,36 +221,55 @@ pub fn step_bound(model: &Model, frames: &[ObstacleFrame], y: &[Vec3], x: &[Vec3
     y.par_iter()
         .zip(x.par_iter())
         .enumerate()
-        .map(|(j, (&a, &dx))| {
-            let step = dx.length();
-            if model.kinematic[j] || step == 0.0 {
-                return 1.0;
-            }
-            let xi = model.membrane(j).thickness;
-            // beyond this thickened distance the step cannot take KEEP of the gap
-            let safe = step / (1.0 - KEEP);
-            let mut t: Real = 1.0;
-            for f in frames {
-                let mut cull = PartCull::NONE;
-                let Some((d, _)) = f.distance_at_end_unless_beyond(a, xi, safe, &mut cull) else {
-                    continue;
-                };
-                let g = gap(d, xi);
-                if g - step >= KEEP * g {
-                    continue;
-                }
-                // advance to within a tenth of the way from the target to the gap
-                let target = xi - FLOOR * xi + KEEP * g.max(0.0);
-                let tolerance = (0.1 * (1.0 - KEEP) * g).max(1e-12);
-                if let Some(s) =
-                    f.first_contact_at_end_within(target, a, a + dx, tolerance, &mut cull)
-                {
-                    t = t.min(s);
-                }
-            }
-            t
-        })
+        .map(|(j, (&a, &dx))| vertex_step_bound(model, frames, j, a, dx, KEEP))
         .reduce(|| 1.0, Real::min)
+}
+
+/// [`step_bound`] of free vertex `j` moving from `a` by `dx`, keeping `keep` (< 1) of its gaps.
+pub fn vertex_step_bound(
+    model: &Model,
+    frames: &[ObstacleFrame],
+    j: usize,
+    a: Vec3,
+    dx: Vec3,
+    keep: Real,
+) -> Real {
+    let step = dx.length();
+    if model.kinematic[j] || step == 0.0 {
+        return 1.0;
+    }
+    let xi = model.membrane(j).thickness;
+    // beyond this thickened distance the step cannot take `1 − keep` of the gap
+    let safe = step / (1.0 - keep);
+    let mut t: Real = 1.0;
+    for f in frames {
+        let mut cull = PartCull::NONE;
+        let Some((d, _)) = f.distance_at_end_unless_beyond(a, xi, safe, &mut cull) else {
+            continue;
+        };
+        let g = gap(d, xi);
+        if g - step >= keep * g {
+            continue;
+        }
+        // advance to within a tenth of the way from the target to the gap
+        let target = xi - FLOOR * xi + keep * g.max(0.0);
+        let tolerance = (0.1 * (1.0 - keep) * g).max(1e-12);
+        if let Some(s) = f.first_contact_at_end_within(target, a, a + dx, tolerance, &mut cull) {
+            t = t.min(s);
+        }
+    }
+    t
+}
+
+/// Whether free vertex `j` at `p` has a positive barrier gap to every obstacle at the step's
+/// end.
+pub fn is_clear(model: &Model, frames: &[ObstacleFrame], p: Vec3, j: usize) -> bool {
+    let xi = model.membrane(j).thickness;
+    frames.iter().all(|f| {
+        let mut cull = PartCull::NONE;
+        f.distance_at_end_unless_beyond(p, xi, 0.0, &mut cull)
+            .is_none_or(|(d, _)| gap(d, xi) > 0.0)
+    })
 }
 
 #[cfg(test)]
@@ -381,6 +407,50 @@ mod tests {
                 let fd = (e(p + axis * eps) - e(p - axis * eps)) / (2.0 * eps);
                 let exact = with.gradient.dot(axis);
                 assert!((fd - exact).abs() < 1e-5 * lag.limit, "{fd} vs {exact}");
+            }
+        }
+    }
+
+    #[test]
+    fn newton_pcg_starts_a_loaded_vertex_where_it_rests_inside_the_clearance() {
+        use crate::model::State;
+        use crate::solver::{Solver, SolverMethod, SolverParams};
+        let model = ball_model();
+        let xi = model.membrane(0).thickness;
+        // the cloth in the plane tangent to the ball at vertex 0, which rests 0.05 ξ inside
+        // the clearance (the barrier's floor is at −0.1 ξ) and moves slowly into the ball
+        let rest = model.rest_positions[0];
+        let offset = Vec3::new(0.0, 0.0, 0.25 + 0.95 * xi) - rest;
+        let mut state = State::at_rest(&model);
+        for p in state.positions.iter_mut() {
+            *p += offset;
+        }
+        assert!(state
+            .positions
+            .iter()
+            .all(|p| p.length() >= 0.25 + 0.95 * xi - 1e-12));
+        state.velocities[0] = Vec3::new(0.0, 0.0, -0.01);
+        let gap_of = |p: Vec3| p.length() - 0.25 - xi + FLOOR * xi;
+        let start_gap = gap_of(state.positions[0]);
+        for method in [SolverMethod::NewtonPcg, SolverMethod::Ppd] {
+            let mut params = SolverParams {
+                method,
+                ..Default::default()
+            };
+            params.contact.enabled = false;
+            let mut solver = Solver::new(&model, params, &state);
+            solver.begin_step(&model, &state);
+            let y0 = solver.iterate()[0];
+            if method == SolverMethod::NewtonPcg {
+                // not projected back to the clearance, and clear of the floor
+                let g = gap_of(y0);
+                assert!(g < FLOOR * xi, "{g}: projected");
+                assert!(
+                    g >= INITIAL_KEEP * start_gap * (1.0 - 1e-9),
+                    "{g} vs {start_gap}"
+                );
+            } else {
+                assert!(y0.length() >= 0.25 + xi * (1.0 - 1e-3), "ppd projects");
             }
         }
     }
