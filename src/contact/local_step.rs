@@ -224,13 +224,13 @@ mod tests {
         }
     }
 
-    #[test]
-    fn a_vertex_inside_the_barrier_is_pushed_out_and_the_objective_never_rises() {
-        // the triangle is free
+    /// 50 traced descent steps of the vertex over the triangle, within `constrain`.
+    fn descend_over_triangle(
+        constrain: &(dyn Fn(u32, Vec3) -> Vec3 + Sync),
+    ) -> (Vec<Vec3>, Vec<Vec3>, DescentOutcome) {
         let (pairs, target) = vertex_over_triangle();
         let mut z = target.clone();
         let mut scratch = DescentScratch::tracing();
-        let free = |_: u32, p: Vec3| p;
         let out = barrier_descent(
             &pairs,
             &target,
@@ -239,8 +239,15 @@ mod tests {
             1.0,
             50,
             &mut scratch,
-            &free,
+            constrain,
         );
+        (z, target, out)
+    }
+
+    #[test]
+    fn a_vertex_inside_the_barrier_is_pushed_out_and_the_objective_never_rises() {
+        // the triangle is free
+        let (z, target, out) = descend_over_triangle(&|_, p| p);
         assert_non_increasing(&out);
         // pushed apart: vertex up, triangle down (momentum conserved: Σ c_k = 0)
         assert!(z[0].y - z[1].y > 0.002 + 0.004, "{z:?}");
@@ -252,20 +259,7 @@ mod tests {
     fn a_constrained_descent_keeps_every_trial_feasible_and_never_raises_its_objective() {
         // the triangle lies on a floor y ≥ 0 (the feasible set): the barrier would push it
         // down, the floor holds it, so the vertex goes up
-        let (pairs, target) = vertex_over_triangle();
-        let floor = |_: u32, p: Vec3| Vec3::new(p.x, p.y.max(0.0), p.z);
-        let mut z = target.clone();
-        let mut scratch = DescentScratch::tracing();
-        let out = barrier_descent(
-            &pairs,
-            &target,
-            &mut z,
-            &[false; 4],
-            1.0,
-            50,
-            &mut scratch,
-            &floor,
-        );
+        let (z, _, out) = descend_over_triangle(&|_, p| Vec3::new(p.x, p.y.max(0.0), p.z));
         assert_non_increasing(&out);
         assert!(z[1..].iter().all(|p| p.y >= 0.0), "{z:?}");
         // the unconstrained descent splits the separation between the two sides; here the

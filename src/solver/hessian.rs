@@ -205,21 +205,14 @@ pub fn product_terms(
     let kinv = model.inverse_shape_tensor[i];
     let df = dm * kinv;
     let mut dp = h.apply(&df);
+    let c = neighbors[i].residual_block;
     let mut residual_matrix = Mat3::ZERO;
     let mut direct_self = Vec3::ZERO;
     if bending {
-        // δP_b and the direct terms through F (module docs)
-        let (beta, gamma) = (
-            model.bending_coefficient[i],
-            model.stabilization_coefficient[i],
-        );
-        let finv = h.inverse_deformation;
-        let finv_t = finv.transpose();
-        let d = finv_t * (2.0 * gamma)
-            + outer(finv_t * rest_normal, rest_normal * (2.0 * (beta - gamma)));
-        let d_finv = d * finv;
-        let q = d_finv * df * finv;
-        dp += (q * s_bonds - d_finv * t_bonds) * finv_t;
+        // δP_b and the direct terms through F (module docs), with D F⁻¹ = C of pass A
+        let (finv, c) = (h.inverse_deformation, c.to_mat3());
+        let q = c * df * finv;
+        dp += (q * s_bonds - c * t_bonds) * finv.transpose();
         residual_matrix = -q;
         direct_self = q * e_sum;
     }
@@ -230,7 +223,6 @@ pub fn product_terms(
     } else {
         Vec3::ZERO
     };
-    let c = neighbors[i].residual_block;
     let self_gradient = -(dg * model.bond_sum[i]) - c * dv_sum
         + direct_self
         + fan_difference.cross(normal_gradient);

@@ -98,6 +98,12 @@ impl SolverMethod {
         matches!(self, SolverMethod::Descent | SolverMethod::DescentChebyshev)
     }
 
+    /// Whether the method keeps rigid obstacles by a barrier with friction in its potential
+    /// (`solver::obstacle_barrier`) rather than by projection and a friction pass.
+    pub fn has_obstacle_barrier(self) -> bool {
+        self == SolverMethod::NewtonPcg
+    }
+
     /// Whether the method checks the energy every [`CHECK_INTERVAL`] iterations.
     pub fn checks_energy(self) -> bool {
         self.chebyshev() || self.descent()

@@ -295,7 +295,7 @@ impl Solver {
         }
         let clock = Instant::now();
         // newton-pcg has friction against obstacles in its solve
-        report.obstacle_contacts = if self.params.method == SolverMethod::NewtonPcg {
+        report.obstacle_contacts = if self.params.method.has_obstacle_barrier() {
             self.contacts.iter().filter(|c| c.obstacle != 0).count()
         } else {
             local::apply_friction(
@@ -365,7 +365,7 @@ impl Solver {
             _ => self.chebyshev_or_descent_iteration(model),
         };
         // newton-pcg keeps its iterates out of the obstacles by its barrier
-        if self.params.method != SolverMethod::NewtonPcg {
+        if !self.params.method.has_obstacle_barrier() {
             self.project_obstacles(model, state, t1);
         }
         let Some(contact) = self.self_contact.as_mut() else {
@@ -391,7 +391,7 @@ impl Solver {
         self.predict(model, state, t1);
         self.iterate.copy_from_slice(&self.predicted);
         self.project_obstacles(model, state, t1);
-        if self.params.method == SolverMethod::NewtonPcg {
+        if self.params.method.has_obstacle_barrier() {
             self.keep_clear_predictions(model, state, t1);
         }
         if let Some(contact) = self.self_contact.as_mut() {
@@ -521,7 +521,6 @@ impl Solver {
         max_change(&acc.older, &self.iterate)
     }
 
-    /// Swept obstacle projection of the iterate over the step from `state` to `t1`.
     /// `newton-pcg` starts a vertex that the projection moved from the way to its prediction,
     /// as far as the barrier's step bound allows, where its start is clear of the obstacles at
     /// the step's end (`obstacle_barrier`): the projection would move a loaded vertex resting
@@ -548,6 +547,7 @@ impl Solver {
             });
     }
 
+    /// Swept obstacle projection of the iterate over the step from `state` to `t1`.
     fn project_obstacles(&mut self, model: &Model, state: &State, t1: Real) {
         local::project_obstacles_swept(
             model,
@@ -794,7 +794,7 @@ impl Solver {
         }
         // newton-pcg's obstacle barrier and friction are forces of its equations: no
         // reaction is left free
-        let barrier = self.params.method == SolverMethod::NewtonPcg;
+        let barrier = self.params.method.has_obstacle_barrier();
         if barrier {
             let (h, t1) = (self.params.time_step, state.time + self.params.time_step);
             projected_newton::add_obstacle_forces(

@@ -193,7 +193,7 @@ fn add_friction(term: &mut ObstacleTerm, f: &ObstacleFrame, p: Vec3, lag: &Lag, 
     term.energy += lag.limit * f0;
     term.gradient += u * (lag.limit * f1_over_x);
     // the exact Hessian μλ [f₁/x (I − n nᵀ) + (f₁′x − f₁)/x ûûᵀ]: PSD, as f₁′ ≥ 0
-    let tangent = Sym3::from_scale(1.0) + Sym3::outer_self(n) * -1.0;
+    let tangent = Sym3::from_scale(1.0) - Sym3::outer_self(n);
     let u_hat = if x > 0.0 { u / x } else { Vec3::ZERO };
     term.hessian += (tangent * f1_over_x + Sym3::outer_self(u_hat) * along) * lag.limit;
 }

@@ -19,6 +19,7 @@
 
 use super::hessian::{product_gather, product_terms, ProductTerms};
 use super::kernels::{self, NeighborTerms, VertexHessian};
+use super::local::ObstacleContact;
 use super::method::dot;
 use super::obstacle_barrier::{self, Lag, ObstacleTerm};
 use super::residual::relative_residual;
@@ -208,12 +209,8 @@ impl Solver {
                 &mut s.energy,
             );
             s.terms_at.clone_from(&self.iterate);
+            record_contacts(&mut self.contacts, &s.obstacle);
         }
-        // the obstacle contacts of the iterate: where a barrier acts
-        self.contacts
-            .par_iter_mut()
-            .zip(s.obstacle.par_iter())
-            .for_each(|(c, o)| *c = o.contact);
         // pass B: r = −∇G, the preconditioner and the force residual (the barrier's push
         // included, so no reaction is left free)
         let (y, predicted) = (&self.iterate, &self.predicted);
@@ -332,10 +329,7 @@ impl Solver {
                 let moved = max_change(&self.iterate, &s.trial);
                 self.iterate.copy_from_slice(&s.trial);
                 std::mem::swap(&mut s.obstacle, &mut s.trial_obstacle);
-                self.contacts
-                    .par_iter_mut()
-                    .zip(s.obstacle.par_iter())
-                    .for_each(|(c, o)| *c = o.contact);
+                record_contacts(&mut self.contacts, &s.obstacle);
                 std::mem::swap(&mut self.neighbor_terms, &mut s.trial_terms);
                 std::mem::swap(&mut self.blocks, &mut s.trial_blocks);
                 std::mem::swap(&mut s.hessian, &mut s.trial_hessian);
@@ -375,8 +369,16 @@ impl Solver {
     }
 }
 
+/// The obstacle contacts of an iterate: where a barrier acts.
+fn record_contacts(contacts: &mut [ObstacleContact], obstacle: &[ObstacleTerm]) {
+    contacts
+        .par_iter_mut()
+        .zip(obstacle.par_iter())
+        .for_each(|(c, o)| *c = o.contact);
+}
+
 /// Adds the obstacles' barrier and lagged friction at `y` to the step residuals `r` (`−h²`
-/// times their gradient), as the last iteration saw them.
+/// times their gradient), as the last iteration saw them (its terms where `y` is its iterate).
 pub(super) fn add_obstacle_forces(
     s: &NewtonScratch,
     model: &Model,
@@ -390,10 +392,15 @@ pub(super) fn add_obstacle_forces(
     if frames.is_empty() {
         return;
     }
-    let none = Lag::default();
+    let (none, current) = (Lag::default(), s.terms_at.as_slice() == y);
     r.par_iter_mut().enumerate().for_each(|(j, r)| {
-        let lag = s.lags.get(j).unwrap_or(&none);
-        *r -= obstacle_barrier::vertex_term(model, &frames, y[j], j, lag, h).gradient * (h * h);
+        let gradient = if current {
+            s.obstacle[j].gradient
+        } else {
+            let lag = s.lags.get(j).unwrap_or(&none);
+            obstacle_barrier::vertex_term(model, &frames, y[j], j, lag, h).gradient
+        };
+        *r -= gradient * (h * h);
     });
 }
 
