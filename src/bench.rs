@@ -236,6 +236,8 @@ pub struct SceneBench {
     pub other_ms: Real,
     /// Global iterations per step (mean).
     pub iterations_per_step: Real,
+    /// CG iterations per global iteration (mean; 0 for methods without a linear solve).
+    pub linear_per_iteration: Real,
     /// Self-contact pairs of the last local step, mean over the steps.
     pub contact_pairs_mean: Real,
     /// The same, the largest over the steps.
@@ -268,6 +270,7 @@ pub fn bench_scene(
     let mut solver = Solver::new(&model, params, &state);
     let steps = frames.max(1) * scene.steps_per_frame();
     let mut timings = StepTimings::default();
+    let mut linear = 0;
     let (mut iterations, mut pairs_sum, mut pairs_max, mut clamped) = (0, 0, 0, 0);
     let (mut at_cap, mut unsolved, mut worst) = (0usize, 0usize, 0.0 as Real);
     let started = Instant::now();
@@ -277,6 +280,7 @@ pub fn bench_scene(
         })?;
         timings += report.timings;
         iterations += report.iterations;
+        linear += report.linear_iterations;
         pairs_sum += report.contact_pairs;
         pairs_max = pairs_max.max(report.contact_pairs);
         clamped += report.clamped_vertices;
@@ -307,6 +311,7 @@ pub fn bench_scene(
         local_ms: per_frame(timings.local),
         other_ms: per_frame((wall - phases).max(0.0)),
         iterations_per_step: iterations as Real / steps as Real,
+        linear_per_iteration: linear as Real / iterations.max(1) as Real,
         contact_pairs_mean: pairs_sum as Real / steps as Real,
         contact_pairs_max: pairs_max,
         clamped_vertices: clamped,

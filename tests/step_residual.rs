@@ -82,6 +82,11 @@ fn newton_pcg_solves_a_stiff_hanging_cloth_in_few_iterations() {
             if method == SolverMethod::NewtonPcg {
                 assert!(!r.at_cap, "{method}: a step at the cap");
                 assert!(r.force_residual <= 1e-3, "{:e}", r.force_residual);
+                // each Newton step (all but the iteration that finds the tolerance met) runs
+                // at least one CG iteration
+                assert!(r.linear_iterations >= r.iterations - 1, "{r:?}");
+            } else {
+                assert_eq!(r.linear_iterations, 0, "{method}: no linear solve");
             }
             iterations += r.iterations;
         }

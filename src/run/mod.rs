@@ -375,7 +375,8 @@ pub fn run_scene_with_warnings(
 }
 
 /// The keys every line of `stats.jsonl` has beyond [`FrameStats`]'s fixed fields.
-pub const STEP_STATS_KEYS: [&str; 11] = [
+pub const STEP_STATS_KEYS: [&str; 12] = [
+    "linear_iterations",
     "force_residual",
     "force_residual_mean",
     "steps_at_cap",
@@ -397,6 +398,8 @@ pub const CERTIFY_KEYS: [&str; 2] = ["intersections", "min_distance"];
 pub struct StepTotals {
     /// Global iterations, summed.
     pub iterations: usize,
+    /// CG iterations of the steps' linear solves, summed.
+    pub linear_iterations: usize,
     /// The largest relative force residual of the frame's steps (`solver::residual`).
     pub force_residual: Real,
     /// The mean over the frame's steps of each step's mean relative force residual.
@@ -421,6 +424,7 @@ impl StepTotals {
     /// Adds one step's report, solved when its force residual is within `force_tolerance`.
     pub fn add(&mut self, report: &StepReport, force_tolerance: Real) {
         self.iterations += report.iterations;
+        self.linear_iterations += report.linear_iterations;
         self.force_residual = self.force_residual.max(report.force_residual);
         self.force_residual_mean += report.mean_force_residual;
         self.steps_at_cap += report.at_cap as usize;
@@ -436,6 +440,7 @@ impl StepTotals {
     pub fn write_into(&self, stats: &mut FrameStats) {
         let t = &self.timings;
         let values = [
+            Value::from(self.linear_iterations),
             Value::from(self.force_residual),
             Value::from(self.force_residual_mean / self.steps.max(1) as Real),
             Value::from(self.steps_at_cap),

@@ -58,6 +58,13 @@ pub struct VertexHessian {
     pub inv_normal_length: Real,
     /// `F_i⁻¹` where bending or hourglass control acts (zero elsewhere).
     pub inverse_deformation: Mat3,
+    /// `S = Σ_j ω_ij e_ij e_ijᵀ` with `e_ij = y_j − y_i` (pass A's, reused by every CG
+    /// iteration of the Newton step, which does not change `y`).
+    pub bond_moment: Sym3,
+    /// `Σ_j ω_ij e_ij`.
+    pub bond_sum: Vec3,
+    /// `Σ_fans (y_a − y_b)`, the wings' term of the normal's derivative.
+    pub fan_difference: Vec3,
 }
 
 /// What the gather of the Hessian product reads of vertex i: the gradient's terms, linearised,
@@ -114,6 +121,9 @@ impl VertexHessian {
             normal: Vec3::ZERO,
             inv_normal_length: 0.0,
             inverse_deformation: Mat3::ZERO,
+            bond_moment: Sym3::ZERO,
+            bond_sum: Vec3::ZERO,
+            fan_difference: Vec3::ZERO,
         }
     }
 
@@ -170,8 +180,8 @@ pub fn product_terms(
     let bending = h.inverse_deformation != Mat3::ZERO;
     let mut dm = Mat3::ZERO;
     let mut dv_sum = Vec3::ZERO;
-    // T = Σ ω (v_j − v_i) eᵀ, S = Σ ω e eᵀ, Σ ω e (module docs; bending only)
-    let (mut t_bonds, mut s_bonds, mut e_sum) = (Mat3::ZERO, Mat3::ZERO, Vec3::ZERO);
+    // T = Σ ω (v_j − v_i) eᵀ (module docs; bending only)
+    let mut t_bonds = Mat3::ZERO;
     for ((&j, &xi), &w) in model.bond_neighbor[bonds.clone()]
         .iter()
         .zip(&model.bond_rest[bonds.clone()])
@@ -181,13 +191,9 @@ pub fn product_terms(
         dm += outer(dv, xi);
         dv_sum += dv;
         if bending {
-            let e = y[j as usize] - yi;
-            t_bonds += outer(dv, e);
-            s_bonds += outer(e * w, e);
-            e_sum += e * w;
+            t_bonds += outer(dv, y[j as usize] - yi);
         }
     }
-    let mut fan_difference = Vec3::ZERO;
     let has_normal = h.inv_normal_length > 0.0;
     let rest_normal = model.rest_normals[i];
     let w_perp = model.normal_weight[i];
@@ -195,7 +201,6 @@ pub fn product_terms(
     for &[a, b] in &model.fan_pairs[model.fans(i)] {
         let (a, b) = (a as usize, b as usize);
         dn_sum += (v[a] - vi).cross(y[b] - yi) + (y[a] - yi).cross(v[b] - vi);
-        fan_difference += y[a] - y[b];
     }
     if has_normal {
         let n = h.normal;
@@ -212,9 +217,9 @@ pub fn product_terms(
         // δP_b and the direct terms through F (module docs), with D F⁻¹ = C of pass A
         let (finv, c) = (h.inverse_deformation, c.to_mat3());
         let q = c * df * finv;
-        dp += (q * s_bonds - c * t_bonds) * finv.transpose();
+        dp += (q * h.bond_moment.to_mat3() - c * t_bonds) * finv.transpose();
         residual_matrix = -q;
-        direct_self = q * e_sum;
+        direct_self = q * h.bond_sum;
     }
     let dg = dp * kinv;
     let normal_gradient = if has_normal {
@@ -225,7 +230,7 @@ pub fn product_terms(
     };
     let self_gradient = -(dg * model.bond_sum[i]) - c * dv_sum
         + direct_self
-        + fan_difference.cross(normal_gradient);
+        + h.fan_difference.cross(normal_gradient);
     ProductTerms {
         neighbor: NeighborTerms {
             bond_matrix: -dg,

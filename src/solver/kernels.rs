@@ -213,6 +213,9 @@ fn evaluate<const ENERGY: bool, const HESSIAN: bool>(
         } else {
             Mat3::ZERO
         };
+        hessian.bond_moment = s;
+        hessian.bond_sum = e_sum;
+        hessian.fan_difference = fan_difference;
     }
     let stress = stress_m * kinv;
     // ∂W/∂n = w⊥ G n̄, then through n = N/|N|.

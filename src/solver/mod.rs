@@ -151,6 +151,9 @@ impl SolverParams {
 pub struct StepReport {
     /// Global iterations taken.
     pub iterations: usize,
+    /// Conjugate-gradient iterations of the step's linear solves, summed (`newton-pcg`; 0 for
+    /// methods without one).
+    pub linear_iterations: usize,
     /// `max_i |y_iᵏ⁺¹ − y_iᵏ|` of the last iteration [m].
     pub residual: Real,
     /// The largest relative force residual at the step's result ([`residual`]), measured after
@@ -225,6 +228,8 @@ pub struct Solver {
     acceleration: Acceleration,
     /// Buffers of `newton-pcg` ([`projected_newton`]).
     newton: projected_newton::NewtonScratch,
+    /// CG iterations of the current step ([`StepReport::linear_iterations`]).
+    linear_iterations: usize,
     /// The largest relative force residual at the iterate the last iteration started from
     /// (infinite when the method does not measure it).
     iteration_force_residual: Real,
@@ -254,6 +259,7 @@ impl Solver {
             potential_trace: None,
             acceleration: Acceleration::default(),
             newton: Default::default(),
+            linear_iterations: 0,
             iteration_force_residual: Real::INFINITY,
             final_residual: Vec::new(),
         }
@@ -277,6 +283,7 @@ impl Solver {
             ..Default::default()
         };
         let mut last_local_step = 0;
+        self.linear_iterations = 0;
         let force_tolerance = self.params.force_tolerance;
         for k in 0..self.params.max_iterations {
             let clock = Instant::now();
@@ -335,6 +342,7 @@ impl Solver {
         state.time = t1;
         timings.global += begin;
         report.timings = timings;
+        report.linear_iterations = self.linear_iterations;
         Ok(report)
     }
 

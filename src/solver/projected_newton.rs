@@ -258,6 +258,7 @@ impl Solver {
         s.p.copy_from_slice(&s.z);
         let mut rz = dot(&s.cg_residual, &s.z);
         for _ in 0..MAX_CG {
+            self.linear_iterations += 1;
             self.apply_newton_system(s, model, h2);
             let curvature = dot(&s.p, &s.hp);
             if curvature.is_nan() || curvature <= 0.0 {

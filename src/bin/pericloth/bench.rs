@@ -86,7 +86,7 @@ fn print_header(r: &SceneBench) {
     );
     println!("ms per simulated frame (1/60 s):");
     println!(
-        "{:>7} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>11} {:>9} {:>8} {:>7} {:>9} {:>10}",
+        "{:>7} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8} {:>11} {:>9} {:>8} {:>7} {:>9} {:>10}",
         "threads",
         "total",
         "global",
@@ -95,6 +95,7 @@ fn print_header(r: &SceneBench) {
         "local",
         "other",
         "iter/step",
+        "cg/iter",
         "pairs mean",
         "pairs max",
         "clamped",
@@ -106,7 +107,7 @@ fn print_header(r: &SceneBench) {
 
 fn print_row(r: &SceneBench) {
     println!(
-        "{:>7} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>9.2} {:>11.1} {:>9} {:>8} {:>6.0}% {:>8.0}% {:>10.2e}",
+        "{:>7} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>9.2} {:>8.1} {:>11.1} {:>9} {:>8} {:>6.0}% {:>8.0}% {:>10.2e}",
         r.threads,
         r.ms_per_frame,
         r.global_ms,
@@ -115,6 +116,7 @@ fn print_row(r: &SceneBench) {
         r.local_ms,
         r.other_ms,
         r.iterations_per_step,
+        r.linear_per_iteration,
         r.contact_pairs_mean,
         r.contact_pairs_max,
         r.clamped_vertices,
