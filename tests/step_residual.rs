@@ -103,11 +103,12 @@ fn newton_pcg_solves_a_stiff_hanging_cloth_in_few_iterations() {
 }
 
 /// Issue #10: on the `ci` preset of every built-in scene the scene's method reaches
-/// `force_tolerance` within `max_iterations` in every step (both as in `default`), and every
-/// step without self-contact (no pair within reach, no vertex clamped) ends solved: its final
-/// residual, after friction and the final CCD pass, is within the tolerance too. Steps with
-/// self-contact are not asserted solved: the paper's local step is not part of the global
-/// step's equations, so the barrier's push stays unbalanced (shooting-shell: 106 of 136 steps).
+/// `force_tolerance` within `max_iterations` in every step (both as in `default`). Under
+/// `newton-pcg`, whose potential has the obstacles' and the self-contact's barriers, every step
+/// ends solved: its final residual, after friction and the final CCD pass, is within the
+/// tolerance too. Under `ppd` only the steps without self-contact (no pair within reach, no
+/// vertex clamped) are asserted solved: the paper's local step is not part of the global
+/// step's equations, so the barrier's push stays unbalanced.
 #[test]
 fn every_ci_preset_reaches_the_tolerance_with_no_step_at_the_cap() {
     use pericloth::io::read_stats;
@@ -119,6 +120,7 @@ fn every_ci_preset_reaches_the_tolerance_with_no_step_at_the_cap() {
         let default = scene::load(name, &[]).unwrap().scene.solver;
         let loaded = scene::load(name, &["quality=ci".to_string()]).unwrap();
         let solver = loaded.scene.solver;
+        let in_potential = solver.method.has_obstacle_barrier();
         assert_eq!(
             (solver.max_iterations, solver.force_tolerance),
             (default.max_iterations, default.force_tolerance),
@@ -144,7 +146,9 @@ fn every_ci_preset_reaches_the_tolerance_with_no_step_at_the_cap() {
                 "{name}: frame {}: steps at the cap",
                 s.frame
             );
-            if count(s, "contact_pairs") == 0 && count(s, "clamped_vertices") == 0 {
+            let without_contact =
+                count(s, "contact_pairs") == 0 && count(s, "clamped_vertices") == 0;
+            if in_potential || without_contact {
                 assert_eq!(
                     count(s, "steps_unsolved"),
                     0,

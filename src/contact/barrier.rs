@@ -108,6 +108,22 @@ impl Barrier {
         log_barrier_derivative(self.rescaled_distance(d) - self.thickness, self.support)
     }
 
+    /// `Ψ″(d) = B″(f(d) − ξ) f′(d) ≥ 0`: the curvature of the pair energy (zero below ξ, where
+    /// Ψ is linear, and beyond the reach).
+    #[inline]
+    pub fn second_derivative(&self, d: Real) -> Real {
+        let (xi, eps) = (self.thickness, self.separation);
+        if d >= self.reach() || d <= xi {
+            return 0.0;
+        }
+        let slope = if d <= (1.0 + 2.0 * eps) * xi {
+            (d - xi) / (2.0 * eps * xi)
+        } else {
+            1.0
+        };
+        log_barrier_second_derivative(self.rescaled_distance(d) - xi, self.support) * slope
+    }
+
     /// The largest push `|Ψ′|` (at and below ξ): `|B′(εξ)|`.
     #[inline]
     pub fn max_derivative(&self) -> Real {
@@ -205,6 +221,30 @@ mod tests {
             assert!((fd - exact).abs() < 1e-5 * exact, "{g}: {fd} vs {exact}");
         }
         assert_eq!(log_barrier_second_derivative(d_hat, d_hat), 0.0);
+    }
+
+    #[test]
+    fn pair_curvature_matches_finite_differences_of_the_push_in_every_region() {
+        let b = barrier();
+        let xi = b.thickness;
+        for &d in &[
+            0.5 * xi,
+            1.05 * xi,
+            1.15 * xi,
+            1.5 * xi,
+            3.0 * xi,
+            4.9 * xi,
+            6.0 * xi,
+        ] {
+            let h = 1e-10;
+            let fd = (b.derivative(d + h) - b.derivative(d - h)) / (2.0 * h);
+            let exact = b.second_derivative(d);
+            assert!(exact >= 0.0, "{d}: {exact}");
+            assert!(
+                (fd - exact).abs() <= 1e-5 * exact.abs().max(1.0),
+                "{d}: {fd} vs {exact}"
+            );
+        }
     }
 
     #[test]

@@ -319,8 +319,10 @@ impl Solver {
         if self.iterate.iter().any(|p| !p.is_finite()) {
             return Err(self.divergence(model, state.time));
         }
+        let in_potential = self.params.method.has_obstacle_barrier();
         if let Some(contact) = self.self_contact.as_mut() {
-            if last_local_step != report.iterations {
+            // newton-pcg has the self-contact barrier in its potential: no local step
+            if last_local_step != report.iterations && !in_potential {
                 local_step_on(contact, model, &mut self.iterate, &mut self.contacts, t1);
             }
             contact.apply_friction(model, &state.positions, &self.predicted, &mut self.iterate);
@@ -379,6 +381,9 @@ impl Solver {
         let Some(contact) = self.self_contact.as_mut() else {
             return moved;
         };
+        if self.params.method.has_obstacle_barrier() {
+            return moved; // self-contact is in newton-pcg's potential
+        }
         if moved.is_finite() {
             if frequency > 0 && (k + 1) % frequency == 0 {
                 local_step_on(contact, model, &mut self.iterate, &mut self.contacts, t1);
@@ -797,12 +802,19 @@ impl Solver {
                     residual_and_block(model, terms, blocks, predicted, y, h2, j).0
                 };
             });
-        if let Some(contact) = &self.self_contact {
-            contact.add_barrier_forces(model, &self.iterate, &mut self.final_residual);
-        }
-        // newton-pcg's obstacle barrier and friction are forces of its equations: no
-        // reaction is left free
+        // newton-pcg's barriers (obstacles, self-contact) and obstacle friction are forces of
+        // its equations: no reaction is left free
         let barrier = self.params.method.has_obstacle_barrier();
+        if let Some(contact) = self.self_contact.as_mut() {
+            if barrier {
+                let mut terms = std::mem::take(&mut self.newton.contact);
+                contact.newton_barrier(model, &self.iterate, &mut terms);
+                terms.add_forces(model, &mut self.final_residual);
+                self.newton.contact = terms;
+            } else {
+                contact.add_barrier_forces(model, &self.iterate, &mut self.final_residual);
+            }
+        }
         if barrier {
             let (h, t1) = (self.params.time_step, state.time + self.params.time_step);
             projected_newton::add_obstacle_forces(

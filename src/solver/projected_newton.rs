@@ -23,6 +23,7 @@ use super::local::ObstacleContact;
 use super::method::dot;
 use super::obstacle_barrier::{self, Lag, ObstacleTerm};
 use super::residual::relative_residual;
+use super::self_contact::ContactBarrier;
 use super::{max_change, max_or_nan, residual_and_block, Solver, CHUNK};
 use crate::math::{Real, Sym3, Vec3};
 use crate::model::{Model, State};
@@ -66,6 +67,11 @@ pub struct NewtonScratch {
     product: Vec<ProductTerms>,
     /// `‖r₀‖` of the step (the forcing term's scale; 0 until its first iteration).
     initial_norm: Real,
+    /// Self-contact's barrier at the iterate (`self_contact::ContactBarrier`), and its forces
+    /// (`−∇`) and diagonal Hessian blocks per vertex.
+    pub(super) contact: ContactBarrier,
+    contact_force: Vec<Vec3>,
+    contact_block: Vec<Sym3>,
 }
 
 impl NewtonScratch {
@@ -95,6 +101,9 @@ impl NewtonScratch {
             hp: vec![Vec3::ZERO; n],
             product: vec![ProductTerms::default(); n],
             initial_norm: 0.0,
+            contact: ContactBarrier::default(),
+            contact_force: vec![Vec3::ZERO; n],
+            contact_block: vec![Sym3::ZERO; n],
         };
     }
 
@@ -196,6 +205,10 @@ impl Solver {
                 .zip(s.trial_obstacle.par_iter())
                 .enumerate()
                 .for_each(|(j, (l, o))| *l = obstacle_barrier::lag(&frames, o, start[j]));
+            // self-contact: the Newton start swept from the step's start (certified)
+            if let Some(contact) = self.self_contact.as_mut() {
+                contact.newton_start(model, &mut self.iterate);
+            }
         }
         // pass A at the iterate, unless the accepted trial of the last iteration is it
         if s.terms_at.as_slice() != self.iterate.as_slice() {
@@ -211,9 +224,18 @@ impl Solver {
             s.terms_at.clone_from(&self.iterate);
             record_contacts(&mut self.contacts, &s.obstacle);
         }
-        // pass B: r = −∇G, the preconditioner and the force residual (the barrier's push
+        // self-contact's barrier at the iterate
+        s.contact_force.fill(Vec3::ZERO);
+        s.contact_block.fill(Sym3::ZERO);
+        if let Some(contact) = self.self_contact.as_mut() {
+            contact.newton_barrier(model, &self.iterate, &mut s.contact);
+            s.contact.add_forces(model, &mut s.contact_force);
+            s.contact.add_blocks(model, &mut s.contact_block);
+        }
+        // pass B: r = −∇G, the preconditioner and the force residual (the barriers' push
         // included, so no reaction is left free)
         let (y, predicted) = (&self.iterate, &self.predicted);
+        let (contact_force, contact_block) = (&s.contact_force, &s.contact_block);
         let (terms, blocks, obstacle) = (&self.neighbor_terms, &self.blocks, &s.obstacle);
         let free = Default::default();
         let worst = s
@@ -231,9 +253,9 @@ impl Solver {
                     }
                     let (r, block) = residual_and_block(model, terms, blocks, predicted, y, h2, j);
                     let o = &obstacle[j];
-                    *g = r - o.gradient * h2;
+                    *g = r - o.gradient * h2 + contact_force[j];
                     worst = max_or_nan(worst, relative_residual(model, &free, *g, h2, j));
-                    *p = (block + o.hessian * h2).inverse();
+                    *p = (block + o.hessian * h2 + contact_block[j]).inverse();
                 }
                 worst
             })
@@ -294,7 +316,8 @@ impl Solver {
             s.x.copy_from_slice(&s.z); // no CG step taken: the preconditioned residual
         }
         // Armijo backtracking from the largest step that keeps the barrier gaps
-        let g0 = potential(model, predicted, &self.iterate, &s.energy, &s.obstacle, h2);
+        let g0 = potential(model, predicted, &self.iterate, &s.energy, &s.obstacle, h2)
+            + s.contact.energy;
         let slope = dot(&s.gradient, &s.x); // −∇G·x > 0
         if slope.is_nan() || slope <= 0.0 {
             return 0.0;
@@ -309,6 +332,17 @@ impl Solver {
                 .par_iter_mut()
                 .zip(self.iterate.par_iter().zip(s.x.par_iter()))
                 .for_each(|(q, (y, d))| *q = *y + *d * t);
+            // self-contact: only a trial the CCD clears, with its barrier energy
+            let contact_energy = match self.self_contact.as_mut() {
+                None => 0.0,
+                Some(contact) => match contact.newton_trial(model, &s.trial) {
+                    Some(energy) => energy,
+                    None => {
+                        t *= 0.5;
+                        continue;
+                    }
+                },
+            };
             obstacle_barrier::terms(model, &frames, &s.trial, &s.lags, h, &mut s.trial_obstacle);
             newton_pass_a(
                 model,
@@ -325,8 +359,11 @@ impl Solver {
                 &s.trial_energy,
                 &s.trial_obstacle,
                 h2,
-            );
+            ) + contact_energy;
             if blind || g <= g0 - ARMIJO * t * slope {
+                if let Some(contact) = self.self_contact.as_mut() {
+                    contact.newton_accept(&s.trial);
+                }
                 let moved = max_change(&self.iterate, &s.trial);
                 self.iterate.copy_from_slice(&s.trial);
                 std::mem::swap(&mut s.obstacle, &mut s.trial_obstacle);
@@ -367,6 +404,7 @@ impl Solver {
                     + (product_gather(model, y, product, p, j) + obstacle[j].hessian * p[j]) * h2;
             }
         });
+        s.contact.add_product(model, &s.p, &mut s.hp);
     }
 }
 

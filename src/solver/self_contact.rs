@@ -34,6 +34,9 @@ use crate::model::Model;
 use rayon::prelude::*;
 use std::time::Instant;
 
+mod newton;
+pub use newton::ContactBarrier;
+
 use super::local::obstacle_clear_position;
 use super::residual::STANDARD_GRAVITY;
 use super::StepTimings;

@@ -1,0 +1,388 @@
+//! Self-contact in `newton-pcg`'s potential: the pairs' barrier as a term of
+//! `G(y) = Σ ½ m ‖y − ỹ‖² + h² E(y) + Σ_pairs κ_p Ψ(d_p(y))` instead of the paper's local step.
+//!
+//! - `Ψ` is the pair energy of [`crate::contact::barrier`] (Eq. 4 with Eq. 51's rescaling: a
+//!   bounded push, linear below ξ), on the same candidate pairs, with the same barrier
+//!   constants and weights `w_p` (Eq. 47) as the local step; `κ_p = w_p m̄_p` with `m̄_p` the mean
+//!   mass of the pair's vertices, so that the push on a vertex is what the local step's
+//!   objective balances, `m w Ψ′`, on a mesh of equal masses.
+//! - Below ξ the pair energy is linear (its push bounded, Fig. 8), which gives Newton no
+//!   curvature where the clamp stops a pair (at ξ/2 for a pair that starts beyond ξ): a
+//!   stronger load drives the step into the CCD and the line search stalls (the twisting tube:
+//!   11 % of its ci steps at the cap). So the potential adds a log barrier below ξ that is
+//!   singular at ξ/2, `Ψ_N(d) = Ψ(d) + c B(d − ξ/2; ξ/2)` (Eq. 4's B, C² at ξ), with `c` set so
+//!   that its push at 3ξ/4 equals Ψ's largest, and continued as its second-order Taylor
+//!   expansion below 0.55 ξ (finite for a pair that is already closer).
+//! - Gradient `κ Ψ_N′(d) c_k n` at vertex k of the pair (`∂d/∂y_k = c_k n`); Hessian its
+//!   Gauss–Newton part `κ Ψ″(d) (c n)(c n)ᵀ` (PSD; the term `κ Ψ′ ∇²d` is left out), in the
+//!   CG product and, its diagonal blocks, in the preconditioner.
+//! - Certified iterates: the Newton start is clamped from the step's start
+//!   ([`SelfContact::newton_start`]); a line-search trial is only evaluated when the additive
+//!   CCD finds no pair reaching the clamp's floor on the segment from the current iterate
+//!   ([`SelfContact::newton_trial`]), and an accepted trial becomes the certified
+//!   configuration. So the final CCD pass of the step moves nothing, and every iterate is
+//!   intersection-free.
+//!
+//! Sums over pairs run in pair order (deterministic on any thread count).
+
+use super::SelfContact;
+use crate::contact::barrier::{
+    log_barrier, log_barrier_derivative, log_barrier_second_derivative, Barrier,
+};
+use crate::contact::clamp::clamp_to_time_of_impact;
+use crate::contact::pairs::{ContactPair, PairGeometry};
+use crate::math::{Real, Sym3, Vec3};
+use crate::model::Model;
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// The pairs within their barrier's reach at an iterate and their terms (module docs).
+#[derive(Clone, Debug, Default)]
+pub struct ContactBarrier {
+    pairs: Vec<ContactPair>,
+    geometry: Vec<PairGeometry>,
+    /// `κ_p Ψ′(d_p)` (≤ 0).
+    first: Vec<Real>,
+    /// `κ_p Ψ″(d_p)` (≥ 0).
+    second: Vec<Real>,
+    /// `Σ κ_p Ψ(d_p)`.
+    pub energy: Real,
+}
+
+/// Where `Ψ_N`'s inner barrier is singular, and where its Taylor continuation starts, as
+/// fractions of ξ (module docs).
+const INNER_SINGULAR: Real = 0.5;
+const INNER_TAYLOR: Real = 0.55;
+
+/// `(Ψ_N, Ψ_N′, Ψ_N″)` at distance `d` (module docs).
+pub fn newton_pair_terms(b: &Barrier, d: Real) -> (Real, Real, Real) {
+    let mut terms = if d >= b.reach() {
+        (0.0, 0.0, 0.0)
+    } else {
+        (b.pair_energy(d), b.derivative(d), b.second_derivative(d))
+    };
+    let xi = b.thickness;
+    if d < xi {
+        let support = (1.0 - INNER_SINGULAR) * xi;
+        let c = b.max_derivative() / -log_barrier_derivative(0.5 * support, support);
+        let g_min = (INNER_TAYLOR - INNER_SINGULAR) * xi;
+        let g = d - INNER_SINGULAR * xi;
+        let (e, d1, d2) = if g > g_min {
+            (
+                log_barrier(g, support),
+                log_barrier_derivative(g, support),
+                log_barrier_second_derivative(g, support),
+            )
+        } else {
+            let (e0, d10, d20) = (
+                log_barrier(g_min, support),
+                log_barrier_derivative(g_min, support),
+                log_barrier_second_derivative(g_min, support),
+            );
+            let s = g - g_min;
+            (e0 + d10 * s + 0.5 * d20 * s * s, d10 + d20 * s, d20)
+        };
+        terms.0 += c * e;
+        terms.1 += c * d1;
+        terms.2 += c * d2;
+    }
+    terms
+}
+
+/// `κ_p = w_p m̄_p` (module docs).
+fn kappa(model: &Model, p: &ContactPair) -> Real {
+    let mass: Real = p.vertices.iter().map(|&v| model.masses[v as usize]).sum();
+    p.weight * 0.25 * mass
+}
+
+impl ContactBarrier {
+    /// Pairs within reach.
+    pub fn len(&self) -> usize {
+        self.pairs.len()
+    }
+
+    /// Whether no pair is within reach.
+    pub fn is_empty(&self) -> bool {
+        self.pairs.is_empty()
+    }
+
+    /// Adds `−∂/∂y Σ κ Ψ` to `r` (the step residual `−∇G`); kinematic vertices untouched.
+    pub fn add_forces(&self, model: &Model, r: &mut [Vec3]) {
+        for ((p, g), &first) in self.pairs.iter().zip(&self.geometry).zip(&self.first) {
+            for (&v, &c) in p.vertices.iter().zip(&g.coefficients) {
+                if !model.kinematic[v as usize] {
+                    r[v as usize] -= g.normal * (first * c);
+                }
+            }
+        }
+    }
+
+    /// Adds the diagonal 3×3 blocks of the Gauss–Newton Hessian, `κ Ψ″ c_k² n nᵀ`.
+    pub fn add_blocks(&self, model: &Model, blocks: &mut [Sym3]) {
+        for ((p, g), &second) in self.pairs.iter().zip(&self.geometry).zip(&self.second) {
+            if second == 0.0 {
+                continue;
+            }
+            let nn = Sym3::outer_self(g.normal);
+            for (&v, &c) in p.vertices.iter().zip(&g.coefficients) {
+                if !model.kinematic[v as usize] {
+                    blocks[v as usize] += nn * (second * c * c);
+                }
+            }
+        }
+    }
+
+    /// `hp += H_contact p` with the Gauss–Newton Hessian (kinematic rows untouched).
+    pub fn add_product(&self, model: &Model, p: &[Vec3], hp: &mut [Vec3]) {
+        for ((pair, g), &second) in self.pairs.iter().zip(&self.geometry).zip(&self.second) {
+            if second == 0.0 {
+                continue;
+            }
+            let free = |v: u32| !model.kinematic[v as usize];
+            let along: Real = pair
+                .vertices
+                .iter()
+                .zip(&g.coefficients)
+                .filter(|(&v, _)| free(v))
+                .map(|(&v, &c)| c * g.normal.dot(p[v as usize]))
+                .sum();
+            let scale = second * along;
+            for (&v, &c) in pair.vertices.iter().zip(&g.coefficients) {
+                if free(v) {
+                    hp[v as usize] += g.normal * (scale * c);
+                }
+            }
+        }
+    }
+}
+
+impl SelfContact {
+    /// Makes the Newton start `y` certified: clamped from the step's start (no threshold), it
+    /// becomes the configuration later iterates are swept from. Returns the clamped vertices.
+    pub fn newton_start(&mut self, model: &Model, y: &mut [Vec3]) -> usize {
+        self.ensure_boxes(model, y);
+        self.clamp_from_safe(model, y, 0.0).clamped
+    }
+
+    /// The barrier at `y` into `out`: the pairs within reach, their geometry and terms.
+    pub fn newton_barrier(&mut self, model: &Model, y: &[Vec3], out: &mut ContactBarrier) {
+        let clock = Instant::now();
+        self.ensure_boxes(model, y);
+        let near = self.pairs_within(y, |p| p.barrier.reach());
+        let pairs = &self.pairs;
+        let terms: Vec<(ContactPair, PairGeometry, Real, Real, Real)> = near
+            .par_iter()
+            .filter_map(|&i| {
+                let p = pairs[i as usize];
+                let g = p.geometry(y);
+                if g.distance >= p.barrier.reach() {
+                    return None;
+                }
+                let k = kappa(model, &p);
+                let (energy, first, second) = newton_pair_terms(&p.barrier, g.distance);
+                Some((p, g, k * first, k * second, k * energy))
+            })
+            .collect();
+        out.pairs.clear();
+        out.geometry.clear();
+        out.first.clear();
+        out.second.clear();
+        out.energy = 0.0;
+        for (p, g, first, second, energy) in terms {
+            out.pairs.push(p);
+            out.geometry.push(g);
+            out.first.push(first);
+            out.second.push(second);
+            out.energy += energy;
+        }
+        self.active_pairs = out.pairs.len();
+        self.timings.local += clock.elapsed().as_secs_f64();
+    }
+
+    /// The barrier energy `Σ κ Ψ` at the line-search trial `y`, or None when the segment from
+    /// the current certified iterate to `y` is not clear: the additive CCD of the clamp finds a
+    /// pair that would reach its floor on it (the trial is then shortened).
+    pub fn newton_trial(&mut self, model: &Model, y: &[Vec3]) -> Option<Real> {
+        let clock = Instant::now();
+        self.ensure_boxes(model, y);
+        let live = self.pairs_within(y, |p| 0.5 * p.barrier.thickness);
+        let clear = live.is_empty() || {
+            let mut swept = y.to_vec();
+            let out = clamp_to_time_of_impact(
+                &self.pairs,
+                live,
+                &self.safe,
+                &mut swept,
+                &model.kinematic,
+                0.0,
+            );
+            out.clamped == 0 && out.certified
+        };
+        self.timings.ccd += clock.elapsed().as_secs_f64();
+        if !clear {
+            return None;
+        }
+        let clock = Instant::now();
+        let near = self.pairs_within(y, |p| p.barrier.reach());
+        let pairs = &self.pairs;
+        let energies: Vec<Real> = near
+            .par_iter()
+            .map(|&i| {
+                let p = &pairs[i as usize];
+                kappa(model, p) * newton_pair_terms(&p.barrier, p.distance(y)).0
+            })
+            .collect();
+        self.timings.local += clock.elapsed().as_secs_f64();
+        Some(energies.iter().sum())
+    }
+
+    /// An accepted trial `y` (cleared by [`SelfContact::newton_trial`]) becomes the certified
+    /// configuration.
+    pub fn newton_accept(&mut self, y: &[Vec3]) {
+        self.certify(y);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::contact::ContactParams;
+    use crate::model::{MembraneParams, ModelBuilder};
+
+    fn barrier() -> Barrier {
+        Barrier {
+            thickness: 1.5e-3,
+            support: 6e-3,
+            separation: 0.1,
+        }
+    }
+
+    #[test]
+    fn newton_pair_terms_are_consistent_convex_and_singular_at_half_the_thickness() {
+        let b = barrier();
+        let xi = b.thickness;
+        let mut last = Real::INFINITY;
+        for k in 0..400 {
+            let d = 0.52 * xi + (k as Real) * 0.0125 * xi; // 0.52ξ … past the reach
+            let (e, d1, d2) = newton_pair_terms(&b, d);
+            let h = 1e-10;
+            let (ep, d1p, _) = newton_pair_terms(&b, d + h);
+            let (em, d1m, _) = newton_pair_terms(&b, d - h);
+            let scale = d1.abs().max(b.max_derivative() * 1e-3);
+            assert!(
+                ((ep - em) / (2.0 * h) - d1).abs() < 1e-4 * scale,
+                "Ψ′ at {d}"
+            );
+            let fd2 = (d1p - d1m) / (2.0 * h);
+            assert!(
+                (fd2 - d2).abs() < 1e-4 * d2.abs().max(1.0),
+                "Ψ″ at {d}: {fd2} vs {d2}"
+            );
+            assert!(d2 >= 0.0 && d1 <= 0.0 && e >= 0.0 && e <= last, "at {d}");
+            last = e;
+            if d >= b.reach() {
+                assert_eq!((e, d1, d2), (0.0, 0.0, 0.0));
+            }
+        }
+        // the inner barrier: far stronger than Ψ's bounded push near ξ/2, finite below it
+        let near = newton_pair_terms(&b, 0.56 * xi).1;
+        assert!(near < -5.0 * b.max_derivative(), "{near}");
+        assert!(newton_pair_terms(&b, 0.3 * xi).0.is_finite());
+    }
+
+    /// Two 5 × 5 sheets 5 cm apart at rest; the upper one is then laid, wrinkled, within the
+    /// barrier's reach of the lower one (positions `y`), where the step starts.
+    fn sheets() -> (Model, SelfContact, Vec<Vec3>) {
+        let mut builder = ModelBuilder::default();
+        let sheet = crate::mesh::generators::rectangle_grid(0.1, 0.1, 5, 5);
+        let params = MembraneParams::default();
+        builder.add_membrane(&sheet, &params).unwrap();
+        builder
+            .add_membrane(&sheet.translated(Vec3::new(0.0, 0.05, 0.0)), &params)
+            .unwrap();
+        let model = builder.build().unwrap();
+        let xi = model.membranes[0].thickness;
+        let n = model.vertex_count() / 2;
+        let mut y = model.rest_positions.clone();
+        for (k, p) in y[n..].iter_mut().enumerate() {
+            p.y = xi * (1.3 + 0.4 * ((k as Real) * 0.7).sin());
+        }
+        let mut contact = SelfContact::new(&model, &ContactParams::default(), 1e-3).unwrap();
+        contact.begin_step(&model, &y, &y);
+        (model, contact, y)
+    }
+
+    #[test]
+    fn contact_forces_match_finite_differences_of_the_barrier_energy_and_the_product_is_psd() {
+        let (model, mut contact, y) = sheets();
+        let n = y.len() / 2;
+        let mut terms = ContactBarrier::default();
+        contact.newton_barrier(&model, &y, &mut terms);
+        assert!(terms.len() > 10, "{} pairs within reach", terms.len());
+        let mut force = vec![Vec3::ZERO; y.len()];
+        terms.add_forces(&model, &mut force);
+        let mut energy_at = |x: &[Vec3]| {
+            let mut t = ContactBarrier::default();
+            contact.newton_barrier(&model, x, &mut t);
+            t.energy
+        };
+        let h = 1e-9;
+        let largest = force.iter().map(|f| f.length()).fold(0.0, Real::max);
+        assert!(largest > 0.0);
+        for v in [n + 7, n + 12, 7, 18] {
+            for axis in 0..3 {
+                let mut x = y.clone();
+                x[v][axis] += h;
+                let ep = energy_at(&x);
+                x[v][axis] -= 2.0 * h;
+                let em = energy_at(&x);
+                let fd = -(ep - em) / (2.0 * h);
+                let exact = force[v][axis];
+                assert!(
+                    (fd - exact).abs() <= 1e-4 * largest,
+                    "vertex {v} axis {axis}: {fd} vs {exact}"
+                );
+            }
+        }
+        // the product is the Gauss–Newton Hessian: positive along the sheets' approach and
+        // non-negative along any direction
+        let mut approach = vec![Vec3::ZERO; y.len()];
+        for s in &mut approach[n..] {
+            *s = Vec3::new(0.0, -1.0, 0.0);
+        }
+        let quadratic = |v: &[Vec3]| {
+            let mut hv = vec![Vec3::ZERO; v.len()];
+            terms.add_product(&model, v, &mut hv);
+            hv.iter().zip(v).map(|(a, b)| a.dot(*b)).sum::<Real>()
+        };
+        assert!(quadratic(&approach) > 0.0);
+        for seed in 0..5 {
+            let random: Vec<Vec3> = (0..y.len())
+                .map(|k| {
+                    let a = (k + 31 * seed) as Real;
+                    Vec3::new((1.3 * a).sin(), (2.1 * a).cos(), (0.7 * a).sin())
+                })
+                .collect();
+            assert!(quadratic(&random) >= 0.0);
+        }
+    }
+
+    #[test]
+    fn a_trial_through_the_other_sheet_is_refused_and_a_clear_one_priced() {
+        let (model, mut contact, y) = sheets();
+        let n = y.len() / 2;
+        let mut through = y.clone();
+        for p in &mut through[n..] {
+            p.y -= 0.01; // 1 cm down: through the lower sheet
+        }
+        assert_eq!(contact.newton_trial(&model, &through), None);
+        let mut away = y.clone();
+        for p in &mut away[n..] {
+            p.y += 0.001;
+        }
+        let mut terms = ContactBarrier::default();
+        contact.newton_barrier(&model, &y, &mut terms);
+        let energy = contact.newton_trial(&model, &away).expect("a clear trial");
+        assert!(energy < terms.energy, "{energy} vs {}", terms.energy);
+    }
+}
