@@ -65,6 +65,10 @@ pub struct SelfContact {
     /// `G > 2 (since + max motion)` no pair can be within reach: the filters are skipped.
     global_slack: Real,
     drift_since_slack: Real,
+    /// The pairs whose margin (`G`'s term) was within the cap at the last refresh of `G`, and
+    /// the cap: while `2 (since + max motion)` stays below it no other pair can be within
+    /// reach, so `pairs_within` scans only these (a cache: the same result as a full scan).
+    close: Option<(Real, Vec<u32>)>,
     /// How far the descent can move a pair's primitives towards each other [m].
     slack: Real,
     /// The solver's time step h [s].
@@ -202,6 +206,7 @@ impl SelfContact {
             reach_bound: vec![0.0; n],
             global_slack: Real::NEG_INFINITY,
             drift_since_slack: 0.0,
+            close: None,
             time_step,
             slack: 2.0 * params.iterations as Real * params.separation * max_thickness(model),
             target: vec![Vec3::ZERO; n],
@@ -275,6 +280,7 @@ impl SelfContact {
         self.drift_at_clearance = s.drift_at_clearance;
         self.drift = s.drift;
         self.global_slack = s.global_slack;
+        self.close = None;
         self.drift_since_slack = s.drift_since_slack;
         Ok(())
     }
@@ -423,6 +429,7 @@ impl SelfContact {
             }
         }
         self.global_slack = Real::NEG_INFINITY;
+        self.close = None;
         self.timings.broad_phase += clock.elapsed().as_secs_f64();
     }
 
@@ -430,10 +437,15 @@ impl SelfContact {
     /// from `safe` to `y`: those whose distance lower bound (module docs) is not above it. Pairs
     /// that fail on the bound alone are measured at `safe` (refreshing their bound) and tested
     /// again.
+    ///
+    /// `refresh_slack` recomputes `G` over all pairs; without it, while the motion since the
+    /// last refresh is small next to the reach, only the pairs that were close then are
+    /// scanned (`close`) and `G` stays a valid, looser bound.
     fn pairs_within(
         &mut self,
         y: &[Vec3],
         distance: impl Fn(&ContactPair) -> Real + Sync,
+        refresh_slack: bool,
     ) -> Vec<u32> {
         let (safe, drift) = (&self.safe, &self.drift);
         // distances do not change under a common translation: bound the motion relative to
@@ -442,18 +454,24 @@ impl SelfContact {
         let max_motion = apply_motion(&mut self.reach_bound, safe, y, shift, |v, r, motion| {
             *r = drift[v] + motion;
         });
-        if self.global_slack > 2.0 * (self.drift_since_slack + max_motion) {
+        let budget = 2.0 * (self.drift_since_slack + max_motion);
+        if self.global_slack > budget {
             return Vec::new(); // nothing within reach anywhere (see `global_slack`)
         }
+        let use_close = !refresh_slack && self.close.as_ref().is_some_and(|(cap, _)| budget < *cap);
         let (pairs, bound) = (&self.pairs, &self.reach_bound);
         let (clearance, at) = (&self.clearance, &self.drift_at_clearance);
-        let suspects: Vec<u32> = (0..pairs.len() as u32)
-            .into_par_iter()
-            .filter(|&i| {
-                let i = i as usize;
-                clearance[i] + at[i] - drift_of(&pairs[i], bound) <= distance(&pairs[i])
-            })
-            .collect();
+        let suspect = |i: u32| {
+            let i = i as usize;
+            clearance[i] + at[i] - drift_of(&pairs[i], bound) <= distance(&pairs[i])
+        };
+        let suspects: Vec<u32> = match (&self.close, use_close) {
+            (Some((_, close)), true) => close.par_iter().copied().filter(|&i| suspect(i)).collect(),
+            _ => (0..pairs.len() as u32)
+                .into_par_iter()
+                .filter(|&i| suspect(i))
+                .collect(),
+        };
         // measure the suspects at `safe`: a fresh, tighter bound
         let measured: Vec<(Real, Real)> = suspects
             .par_iter()
@@ -471,15 +489,26 @@ impl SelfContact {
                 live.push(i);
             }
         }
-        // G over all pairs at `safe` (no motion), for the largest threshold in use
+        if use_close {
+            return live;
+        }
+        // G over all pairs at `safe` (no motion), for the largest threshold in use, and the
+        // pairs within the cap of it
         let (pairs, drift, slack) = (&self.pairs, &self.drift, self.slack);
         let (clearance, at) = (&self.clearance, &self.drift_at_clearance);
+        let margin = |i: usize| {
+            clearance[i] + at[i] - drift_of(&pairs[i], drift) - pairs[i].barrier.reach() - slack
+        };
         self.global_slack = (0..pairs.len())
             .into_par_iter()
-            .map(|i| {
-                clearance[i] + at[i] - drift_of(&pairs[i], drift) - pairs[i].barrier.reach() - slack
-            })
+            .map(margin)
             .reduce(|| Real::INFINITY, Real::min);
+        let cap = 0.25 * self.topology.max_reach;
+        let close: Vec<u32> = (0..pairs.len() as u32)
+            .into_par_iter()
+            .filter(|&i| margin(i as usize) <= cap)
+            .collect();
+        self.close = Some((cap, close));
         self.drift_since_slack = 0.0;
         live
     }
@@ -497,7 +526,7 @@ impl SelfContact {
     fn clamp_from_safe(&mut self, model: &Model, y: &mut [Vec3], threshold: Real) -> ClampOutcome {
         let clock = Instant::now();
         // the clamp asks for a separation of at most ξ/2
-        let live = self.pairs_within(y, |p| 0.5 * p.barrier.thickness);
+        let live = self.pairs_within(y, |p| 0.5 * p.barrier.thickness, true);
         let out = clamp_to_time_of_impact(
             &self.pairs,
             live,
@@ -531,7 +560,7 @@ impl SelfContact {
 
         let clock = Instant::now();
         let slack = self.slack;
-        let near = self.pairs_within(y, |p| p.barrier.reach() + slack);
+        let near = self.pairs_within(y, |p| p.barrier.reach() + slack, true);
         let x: &[Vec3] = y;
         let pairs = &self.pairs;
         self.near = near

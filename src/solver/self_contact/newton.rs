@@ -168,7 +168,7 @@ impl SelfContact {
     pub fn newton_barrier(&mut self, model: &Model, y: &[Vec3], out: &mut ContactBarrier) {
         let clock = Instant::now();
         self.ensure_boxes(model, y);
-        let near = self.pairs_within(y, |p| p.barrier.reach());
+        let near = self.pairs_within(y, |p| p.barrier.reach(), false);
         let pairs = &self.pairs;
         let terms: Vec<(ContactPair, PairGeometry, Real, Real, Real)> = near
             .par_iter()
@@ -205,14 +205,21 @@ impl SelfContact {
     pub fn newton_trial(&mut self, model: &Model, y: &[Vec3]) -> Option<Real> {
         let clock = Instant::now();
         self.ensure_boxes(model, y);
-        let live = self.pairs_within(y, |p| 0.5 * p.barrier.thickness);
+        // nothing within reach on the segment: nothing to sweep either (ξ/2 < reach)
+        let near = self.pairs_within(y, |p| p.barrier.reach(), false);
+        if near.is_empty() {
+            self.timings.local += clock.elapsed().as_secs_f64();
+            return Some(0.0);
+        }
+        let live = self.pairs_within(y, |p| 0.5 * p.barrier.thickness, false);
         let clear = live.is_empty() || {
-            let mut swept = y.to_vec();
+            // the local step's buffer, unused under newton-pcg
+            self.target.copy_from_slice(y);
             let out = clamp_to_time_of_impact(
                 &self.pairs,
                 live,
                 &self.safe,
-                &mut swept,
+                &mut self.target,
                 &model.kinematic,
                 0.0,
             );
@@ -223,7 +230,6 @@ impl SelfContact {
             return None;
         }
         let clock = Instant::now();
-        let near = self.pairs_within(y, |p| p.barrier.reach());
         let pairs = &self.pairs;
         let energies: Vec<Real> = near
             .par_iter()
