@@ -160,16 +160,22 @@ impl Barrier {
     }
 }
 
+/// The barrier of a 1.5 mm thick pair with the default support and separation (tests).
+#[cfg(test)]
+pub(crate) fn test_barrier() -> Barrier {
+    Barrier {
+        thickness: 1.5e-3,
+        support: 6e-3,
+        separation: 0.1,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn barrier() -> Barrier {
-        Barrier {
-            thickness: 1.5e-3,
-            support: 6e-3,
-            separation: 0.1,
-        }
+        test_barrier()
     }
 
     #[test]

@@ -252,16 +252,9 @@ impl SelfContact {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::contact::barrier::test_barrier as barrier;
     use crate::contact::ContactParams;
     use crate::model::{MembraneParams, ModelBuilder};
-
-    fn barrier() -> Barrier {
-        Barrier {
-            thickness: 1.5e-3,
-            support: 6e-3,
-            separation: 0.1,
-        }
-    }
 
     #[test]
     fn newton_pair_terms_are_consistent_convex_and_singular_at_half_the_thickness() {
