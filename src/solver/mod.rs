@@ -325,7 +325,10 @@ impl Solver {
             if last_local_step != report.iterations && !in_potential {
                 local_step_on(contact, model, &mut self.iterate, &mut self.contacts, t1);
             }
-            contact.apply_friction(model, &state.positions, &self.predicted, &mut self.iterate);
+            // newton-pcg has friction between membranes in its potential
+            if !in_potential {
+                contact.apply_friction(model, &state.positions, &self.predicted, &mut self.iterate);
+            }
             report.clamped_vertices = contact.finish_step(model, &mut self.iterate);
             report.contact_pairs = contact.active_pairs;
             timings += contact.timings;
@@ -811,6 +814,9 @@ impl Solver {
                 contact.newton_barrier(model, &self.iterate, &mut terms);
                 terms.add_forces(model, &mut self.final_residual);
                 self.newton.contact = terms;
+                let friction = &mut self.newton.friction;
+                friction.evaluate(&self.iterate, &state.positions, self.params.time_step);
+                friction.add_forces(model, &mut self.final_residual);
             } else {
                 contact.add_barrier_forces(model, &self.iterate, &mut self.final_residual);
             }

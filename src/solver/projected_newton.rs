@@ -23,7 +23,7 @@ use super::local::ObstacleContact;
 use super::method::dot;
 use super::obstacle_barrier::{self, Lag, ObstacleTerm};
 use super::residual::relative_residual;
-use super::self_contact::ContactBarrier;
+use super::self_contact::{ContactBarrier, PairFriction};
 use super::{max_change, max_or_nan, residual_and_block, Solver, CHUNK};
 use crate::math::{Real, Sym3, Vec3};
 use crate::model::{Model, State};
@@ -70,6 +70,8 @@ pub struct NewtonScratch {
     /// Self-contact's barrier at the iterate (`self_contact::ContactBarrier`), and its forces
     /// (`−∇`) and diagonal Hessian blocks per vertex.
     pub(super) contact: ContactBarrier,
+    /// Friction between membranes, lagged at the step's start.
+    pub(super) friction: PairFriction,
     contact_force: Vec<Vec3>,
     contact_block: Vec<Sym3>,
 }
@@ -102,6 +104,7 @@ impl NewtonScratch {
             product: vec![ProductTerms::default(); n],
             initial_norm: 0.0,
             contact: ContactBarrier::default(),
+            friction: PairFriction::default(),
             contact_force: vec![Vec3::ZERO; n],
             contact_block: vec![Sym3::ZERO; n],
         };
@@ -205,8 +208,11 @@ impl Solver {
                 .zip(s.trial_obstacle.par_iter())
                 .enumerate()
                 .for_each(|(j, (l, o))| *l = obstacle_barrier::lag(&frames, o, start[j]));
-            // self-contact: the Newton start swept from the step's start (certified)
+            // self-contact: friction lagged at the step's start, and the Newton start swept
+            // from it (certified)
             if let Some(contact) = self.self_contact.as_mut() {
+                contact.newton_barrier(model, start, &mut s.contact);
+                s.friction.lag(model, &s.contact);
                 contact.newton_start(model, &mut self.iterate);
             }
         }
@@ -232,6 +238,9 @@ impl Solver {
             s.contact.add_forces(model, &mut s.contact_force);
             s.contact.add_blocks(model, &mut s.contact_block);
         }
+        let friction_energy = s.friction.evaluate(&self.iterate, &state.positions, h);
+        s.friction.add_forces(model, &mut s.contact_force);
+        s.friction.add_blocks(model, &mut s.contact_block);
         // pass B: r = −∇G, the preconditioner and the force residual (the barriers' push
         // included, so no reaction is left free)
         let (y, predicted) = (&self.iterate, &self.predicted);
@@ -317,7 +326,8 @@ impl Solver {
         }
         // Armijo backtracking from the largest step that keeps the barrier gaps
         let g0 = potential(model, predicted, &self.iterate, &s.energy, &s.obstacle, h2)
-            + s.contact.energy;
+            + s.contact.energy
+            + friction_energy;
         let slope = dot(&s.gradient, &s.x); // −∇G·x > 0
         if slope.is_nan() || slope <= 0.0 {
             return 0.0;
@@ -359,7 +369,8 @@ impl Solver {
                 &s.trial_energy,
                 &s.trial_obstacle,
                 h2,
-            ) + contact_energy;
+            ) + contact_energy
+                + s.friction.energy(&s.trial, &state.positions, h);
             if blind || g <= g0 - ARMIJO * t * slope {
                 if let Some(contact) = self.self_contact.as_mut() {
                     contact.newton_accept(&s.trial);
@@ -405,6 +416,7 @@ impl Solver {
             }
         });
         s.contact.add_product(model, &s.p, &mut s.hp);
+        s.friction.add_product(model, &s.p, &mut s.hp);
     }
 }
 

@@ -35,7 +35,7 @@ use rayon::prelude::*;
 use std::time::Instant;
 
 mod newton;
-pub use newton::ContactBarrier;
+pub use newton::{ContactBarrier, PairFriction};
 
 use super::local::obstacle_clear_position;
 use super::residual::STANDARD_GRAVITY;

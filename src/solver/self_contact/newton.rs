@@ -23,6 +23,14 @@
 //!   configuration. So the final CCD pass of the step moves nothing, and every iterate is
 //!   intersection-free.
 //!
+//! - Friction between membranes (IPC's lagged, smoothed Coulomb, as `obstacle_barrier` does
+//!   against obstacles): the pairs within reach at the step's start fix their closest-point
+//!   coefficients `c`, normal `n` and normal force `λ = κ |Ψ_N′(d)|` ([`PairFriction`]); the
+//!   potential gets `μ λ f₀(‖u‖)` with `u = (I − n nᵀ) Σ c_k (y_k − x_k)` the tangential
+//!   relative displacement over the step, `f₀` smoothed below `ε_v h` (a spring below
+//!   `ε_v` = 10 mm/s); gradient `c_k μ λ f₁(‖u‖)/‖u‖ u`, exact PSD Hessian blocks
+//!   `c_k c_l μ λ [f₁/‖u‖ (I − n nᵀ) + (f₁′ ‖u‖ − f₁)/‖u‖ ûûᵀ]`.
+//!
 //! Sums over pairs run in pair order (deterministic on any thread count).
 
 use super::SelfContact;
@@ -33,6 +41,7 @@ use crate::contact::clamp::clamp_to_time_of_impact;
 use crate::contact::pairs::{ContactPair, PairGeometry};
 use crate::math::{Real, Sym3, Vec3};
 use crate::model::Model;
+use crate::solver::obstacle_barrier::STATIC_SPEED;
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -156,6 +165,154 @@ impl ContactBarrier {
     }
 }
 
+/// The lagged friction of one pair for a step (module docs).
+#[derive(Clone, Copy, Debug)]
+struct PairLag {
+    vertices: [u32; 4],
+    coefficients: [Real; 4],
+    normal: Vec3,
+    /// `μ λ`.
+    limit: Real,
+}
+
+/// Friction between membranes in `newton-pcg`'s potential (module docs): the lags of the
+/// step, and per pair at the current iterate the gradient direction and Hessian factor.
+#[derive(Clone, Debug, Default)]
+pub struct PairFriction {
+    lags: Vec<PairLag>,
+    /// `μ λ f₁/‖u‖ u` per pair at the iterate.
+    push: Vec<Vec3>,
+    /// `μ λ [f₁/‖u‖ (I − n nᵀ) + (f₁′‖u‖ − f₁)/‖u‖ ûûᵀ]` per pair at the iterate.
+    block: Vec<Sym3>,
+}
+
+/// `(f₀, f₁/x, (f₁′x − f₁)/x)` of IPC's smoothed friction at `x = ‖u‖` (`obstacle_barrier`).
+fn friction_profile(x: Real, eh: Real) -> (Real, Real, Real) {
+    if x < eh {
+        let r = x / eh;
+        (
+            eh * (r * r - r * r * r / 3.0 + 1.0 / 3.0),
+            (2.0 - r) / eh,
+            -r / eh,
+        )
+    } else {
+        (x, 1.0 / x, -1.0 / x)
+    }
+}
+
+impl PairFriction {
+    /// The lags of a step from the barrier at its start (`at_start`, on the same pairs).
+    pub fn lag(&mut self, model: &Model, at_start: &ContactBarrier) {
+        self.lags.clear();
+        for ((p, g), &first) in at_start
+            .pairs
+            .iter()
+            .zip(&at_start.geometry)
+            .zip(&at_start.first)
+        {
+            let limit = p.friction * first.abs();
+            let all_kinematic = p.vertices.iter().all(|&v| model.kinematic[v as usize]);
+            if limit > 0.0 && g.distance > 0.0 && !all_kinematic {
+                self.lags.push(PairLag {
+                    vertices: p.vertices,
+                    coefficients: g.coefficients,
+                    normal: g.normal,
+                    limit,
+                });
+            }
+        }
+    }
+
+    /// `u` of a lag at `y` from the step's start `x`.
+    fn slip(lag: &PairLag, y: &[Vec3], x: &[Vec3]) -> Vec3 {
+        let mut d = Vec3::ZERO;
+        for (&v, &c) in lag.vertices.iter().zip(&lag.coefficients) {
+            d += (y[v as usize] - x[v as usize]) * c;
+        }
+        d - lag.normal * lag.normal.dot(d)
+    }
+
+    /// `Σ μ λ f₀(‖u‖)` at `y`.
+    pub fn energy(&self, y: &[Vec3], x: &[Vec3], h: Real) -> Real {
+        let eh = STATIC_SPEED * h;
+        self.lags
+            .iter()
+            .map(|l| l.limit * friction_profile(Self::slip(l, y, x).length(), eh).0)
+            .sum()
+    }
+
+    /// The terms at the iterate `y` (for the forces, blocks and product); returns the energy.
+    pub fn evaluate(&mut self, y: &[Vec3], x: &[Vec3], h: Real) -> Real {
+        let eh = STATIC_SPEED * h;
+        self.push.clear();
+        self.block.clear();
+        let mut energy = 0.0;
+        for l in &self.lags {
+            let u = Self::slip(l, y, x);
+            let r = u.length();
+            let (f0, f1_over_x, along) = friction_profile(r, eh);
+            energy += l.limit * f0;
+            self.push.push(u * (l.limit * f1_over_x));
+            let tangent = Sym3::from_scale(1.0) - Sym3::outer_self(l.normal);
+            let u_hat = if r > 0.0 { u / r } else { Vec3::ZERO };
+            self.block
+                .push((tangent * f1_over_x + Sym3::outer_self(u_hat) * along) * l.limit);
+        }
+        energy
+    }
+
+    /// Adds `−∇` of the friction potential to `r` (after [`PairFriction::evaluate`]).
+    pub fn add_forces(&self, model: &Model, r: &mut [Vec3]) {
+        for (l, push) in self.lags.iter().zip(&self.push) {
+            for (&v, &c) in l.vertices.iter().zip(&l.coefficients) {
+                if !model.kinematic[v as usize] {
+                    r[v as usize] -= *push * c;
+                }
+            }
+        }
+    }
+
+    /// Adds the diagonal blocks `c_k² M`.
+    pub fn add_blocks(&self, model: &Model, blocks: &mut [Sym3]) {
+        for (l, m) in self.lags.iter().zip(&self.block) {
+            for (&v, &c) in l.vertices.iter().zip(&l.coefficients) {
+                if !model.kinematic[v as usize] {
+                    blocks[v as usize] += *m * (c * c);
+                }
+            }
+        }
+    }
+
+    /// `hp += H_friction p`.
+    pub fn add_product(&self, model: &Model, p: &[Vec3], hp: &mut [Vec3]) {
+        for (l, m) in self.lags.iter().zip(&self.block) {
+            let free = |v: u32| !model.kinematic[v as usize];
+            let mut q = Vec3::ZERO;
+            for (&v, &c) in l.vertices.iter().zip(&l.coefficients) {
+                if free(v) {
+                    q += p[v as usize] * c;
+                }
+            }
+            let t = *m * q;
+            for (&v, &c) in l.vertices.iter().zip(&l.coefficients) {
+                if free(v) {
+                    hp[v as usize] += t * c;
+                }
+            }
+        }
+    }
+
+    /// Pairs with friction this step.
+    pub fn len(&self) -> usize {
+        self.lags.len()
+    }
+
+    /// Whether no pair has friction this step.
+    pub fn is_empty(&self) -> bool {
+        self.lags.is_empty()
+    }
+}
+
 impl SelfContact {
     /// Makes the Newton start `y` certified: clamped from the step's start (no threshold), it
     /// becomes the configuration later iterates are swept from. Returns the clamped vertices.
@@ -255,6 +412,7 @@ mod tests {
     use crate::contact::barrier::test_barrier as barrier;
     use crate::contact::ContactParams;
     use crate::model::{MembraneParams, ModelBuilder};
+    use crate::solver::obstacle_barrier::STATIC_SPEED;
 
     #[test]
     fn newton_pair_terms_are_consistent_convex_and_singular_at_half_the_thickness() {
@@ -383,5 +541,63 @@ mod tests {
         contact.newton_barrier(&model, &y, &mut terms);
         let energy = contact.newton_trial(&model, &away).expect("a clear trial");
         assert!(energy < terms.energy, "{energy} vs {}", terms.energy);
+    }
+
+    #[test]
+    fn membrane_friction_is_the_gradient_of_its_potential_psd_and_bounded_by_mu_lambda() {
+        let (model, mut contact, start) = sheets();
+        let n = start.len() / 2;
+        let mut at_start = ContactBarrier::default();
+        contact.newton_barrier(&model, &start, &mut at_start);
+        let mut friction = PairFriction::default();
+        friction.lag(&model, &at_start);
+        assert!(!friction.is_empty());
+        let h = 1e-3;
+        // the upper sheet slid along x: inside the static spring and beyond it
+        for slide in [0.3 * STATIC_SPEED * h, 5.0 * STATIC_SPEED * h] {
+            let mut y = start.clone();
+            for p in &mut y[n..] {
+                p.x += slide;
+            }
+            friction.evaluate(&y, &start, h);
+            let mut force = vec![Vec3::ZERO; y.len()];
+            friction.add_forces(&model, &mut force);
+            let largest = force.iter().map(|f| f.length()).fold(0.0, Real::max);
+            assert!(largest > 0.0);
+            // it resists the slide
+            let along: Real = force[n..].iter().map(|f| f.x).sum();
+            assert!(along < 0.0, "{along}");
+            let step = 1e-4 * slide;
+            for v in [n + 7, n + 12, 7] {
+                for axis in 0..3 {
+                    let mut x = y.clone();
+                    x[v][axis] += step;
+                    let ep = friction.energy(&x, &start, h);
+                    x[v][axis] -= 2.0 * step;
+                    let em = friction.energy(&x, &start, h);
+                    let fd = -(ep - em) / (2.0 * step);
+                    assert!(
+                        (fd - force[v][axis]).abs() <= 1e-5 * largest,
+                        "slide {slide}, vertex {v} axis {axis}: {fd} vs {}",
+                        force[v][axis]
+                    );
+                }
+            }
+            // each pair pushes its vertices with at most μλ (|c| ≤ 1 per side)
+            for (l, push) in friction.lags.iter().zip(&friction.push) {
+                assert!(push.length() <= l.limit * (1.0 + 1e-12));
+            }
+            for seed in 0..4 {
+                let v: Vec<Vec3> = (0..y.len())
+                    .map(|k| {
+                        let a = (k + 17 * seed) as Real;
+                        Vec3::new((0.9 * a).sin(), (1.7 * a).cos(), (2.3 * a).sin())
+                    })
+                    .collect();
+                let mut hv = vec![Vec3::ZERO; v.len()];
+                friction.add_product(&model, &v, &mut hv);
+                assert!(hv.iter().zip(&v).map(|(a, b)| a.dot(*b)).sum::<Real>() >= 0.0);
+            }
+        }
     }
 }
