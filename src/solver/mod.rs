@@ -363,7 +363,10 @@ impl Solver {
     ) -> Real {
         let t1 = state.time + self.params.time_step;
         let frequency = self.params.contact.frequency;
-        if self.self_contact.is_some() {
+        // newton-pcg has the obstacles and self-contact in its potential: no projection, no
+        // local step around its iteration
+        let in_potential = self.params.method.has_obstacle_barrier();
+        if self.self_contact.is_some() && !in_potential {
             if self.previous.len() != self.iterate.len() {
                 self.previous = vec![Vec3::ZERO; self.iterate.len()];
             }
@@ -377,16 +380,13 @@ impl Solver {
             SolverMethod::PpdAnderson => self.anderson_iteration(model),
             _ => self.chebyshev_or_descent_iteration(model),
         };
-        // newton-pcg keeps its iterates out of the obstacles by its barrier
-        if !self.params.method.has_obstacle_barrier() {
-            self.project_obstacles(model, state, t1);
+        if in_potential {
+            return moved;
         }
+        self.project_obstacles(model, state, t1);
         let Some(contact) = self.self_contact.as_mut() else {
             return moved;
         };
-        if self.params.method.has_obstacle_barrier() {
-            return moved; // self-contact is in newton-pcg's potential
-        }
         if moved.is_finite() {
             if frequency > 0 && (k + 1) % frequency == 0 {
                 local_step_on(contact, model, &mut self.iterate, &mut self.contacts, t1);
@@ -810,10 +810,9 @@ impl Solver {
         let barrier = self.params.method.has_obstacle_barrier();
         if let Some(contact) = self.self_contact.as_mut() {
             if barrier {
-                let mut terms = std::mem::take(&mut self.newton.contact);
-                contact.newton_barrier(model, &self.iterate, &mut terms);
+                let terms = &mut self.newton.contact;
+                contact.newton_barrier(model, &self.iterate, terms);
                 terms.add_forces(model, &mut self.final_residual);
-                self.newton.contact = terms;
                 let friction = &mut self.newton.friction;
                 friction.evaluate(&self.iterate, &state.positions, self.params.time_step);
                 friction.add_forces(model, &mut self.final_residual);

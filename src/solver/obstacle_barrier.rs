@@ -172,15 +172,10 @@ pub fn vertex_term(
     term
 }
 
-/// `μ λ f₀(‖u‖)` of the module docs, its gradient and PSD block.
-fn add_friction(term: &mut ObstacleTerm, f: &ObstacleFrame, p: Vec3, lag: &Lag, h: Real) {
-    let n = lag.normal;
-    let relative = p - f.world_point_at_end(lag.body_point);
-    let u = relative - n * relative.dot(n);
-    let x = u.length();
-    let eh = STATIC_SPEED * h;
-    // f₀, f₁/x and the curvature along û, (f₁′x − f₁)/x (≤ 0)
-    let (f0, f1_over_x, along) = if x < eh {
+/// IPC's smoothed friction at slip `x ≥ 0` with `eh = ε_v h`: `(f₀, f₁/x, (f₁′x − f₁)/x)`,
+/// the potential per unit `μλ`, its slope over `x` and its curvature along the slip (≤ 0).
+pub(crate) fn friction_profile(x: Real, eh: Real) -> (Real, Real, Real) {
+    if x < eh {
         let r = x / eh;
         (
             eh * (r * r - r * r * r / 3.0 + 1.0 / 3.0),
@@ -189,7 +184,16 @@ fn add_friction(term: &mut ObstacleTerm, f: &ObstacleFrame, p: Vec3, lag: &Lag, 
         )
     } else {
         (x, 1.0 / x, -1.0 / x)
-    };
+    }
+}
+
+/// `μ λ f₀(‖u‖)` of the module docs, its gradient and PSD block.
+fn add_friction(term: &mut ObstacleTerm, f: &ObstacleFrame, p: Vec3, lag: &Lag, h: Real) {
+    let n = lag.normal;
+    let relative = p - f.world_point_at_end(lag.body_point);
+    let u = relative - n * relative.dot(n);
+    let x = u.length();
+    let (f0, f1_over_x, along) = friction_profile(x, STATIC_SPEED * h);
     term.energy += lag.limit * f0;
     term.gradient += u * (lag.limit * f1_over_x);
     // the exact Hessian μλ [f₁/x (I − n nᵀ) + (f₁′x − f₁)/x ûûᵀ]: PSD, as f₁′ ≥ 0

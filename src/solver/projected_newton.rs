@@ -230,17 +230,18 @@ impl Solver {
             s.terms_at.clone_from(&self.iterate);
             record_contacts(&mut self.contacts, &s.obstacle);
         }
-        // self-contact's barrier at the iterate
-        s.contact_force.fill(Vec3::ZERO);
-        s.contact_block.fill(Sym3::ZERO);
+        // self-contact's barrier and friction at the iterate (zero without self-contact)
+        let mut friction_energy = 0.0;
         if let Some(contact) = self.self_contact.as_mut() {
+            s.contact_force.fill(Vec3::ZERO);
+            s.contact_block.fill(Sym3::ZERO);
             contact.newton_barrier(model, &self.iterate, &mut s.contact);
             s.contact.add_forces(model, &mut s.contact_force);
             s.contact.add_blocks(model, &mut s.contact_block);
+            friction_energy = s.friction.evaluate(&self.iterate, &state.positions, h);
+            s.friction.add_forces(model, &mut s.contact_force);
+            s.friction.add_blocks(model, &mut s.contact_block);
         }
-        let friction_energy = s.friction.evaluate(&self.iterate, &state.positions, h);
-        s.friction.add_forces(model, &mut s.contact_force);
-        s.friction.add_blocks(model, &mut s.contact_block);
         // pass B: r = −∇G, the preconditioner and the force residual (the barriers' push
         // included, so no reaction is left free)
         let (y, predicted) = (&self.iterate, &self.predicted);

@@ -41,7 +41,7 @@ use crate::contact::clamp::clamp_to_time_of_impact;
 use crate::contact::pairs::{ContactPair, PairGeometry};
 use crate::math::{Real, Sym3, Vec3};
 use crate::model::Model;
-use crate::solver::obstacle_barrier::STATIC_SPEED;
+use crate::solver::obstacle_barrier::{friction_profile, STATIC_SPEED};
 use rayon::prelude::*;
 use std::time::Instant;
 
@@ -186,20 +186,6 @@ pub struct PairFriction {
     block: Vec<Sym3>,
 }
 
-/// `(f₀, f₁/x, (f₁′x − f₁)/x)` of IPC's smoothed friction at `x = ‖u‖` (`obstacle_barrier`).
-fn friction_profile(x: Real, eh: Real) -> (Real, Real, Real) {
-    if x < eh {
-        let r = x / eh;
-        (
-            eh * (r * r - r * r * r / 3.0 + 1.0 / 3.0),
-            (2.0 - r) / eh,
-            -r / eh,
-        )
-    } else {
-        (x, 1.0 / x, -1.0 / x)
-    }
-}
-
 impl PairFriction {
     /// The lags of a step from the barrier at its start (`at_start`, on the same pairs).
     pub fn lag(&mut self, model: &Model, at_start: &ContactBarrier) {
@@ -300,11 +286,6 @@ impl PairFriction {
                 }
             }
         }
-    }
-
-    /// Pairs with friction this step.
-    pub fn len(&self) -> usize {
-        self.lags.len()
     }
 
     /// Whether no pair has friction this step.
@@ -447,6 +428,23 @@ mod tests {
         assert!(newton_pair_terms(&b, 0.3 * xi).0.is_finite());
     }
 
+    /// `(sin f₀a, cos f₁a, sin f₂a)` at `a = k + offset` for vertex k: a deterministic direction.
+    fn wave(n: usize, offset: usize, f: [Real; 3]) -> Vec<Vec3> {
+        (0..n)
+            .map(|k| {
+                let a = (k + offset) as Real;
+                Vec3::new((f[0] * a).sin(), (f[1] * a).cos(), (f[2] * a).sin())
+            })
+            .collect()
+    }
+
+    /// `vᵀ H v` for the product `add(v, hv)` (`hv += H v`).
+    fn quadratic(add: impl Fn(&[Vec3], &mut [Vec3]), v: &[Vec3]) -> Real {
+        let mut hv = vec![Vec3::ZERO; v.len()];
+        add(v, &mut hv);
+        hv.iter().zip(v).map(|(a, b)| a.dot(*b)).sum()
+    }
+
     /// Two 5 × 5 sheets 5 cm apart at rest; the upper one is then laid, wrinkled, within the
     /// barrier's reach of the lower one (positions `y`), where the step starts.
     fn sheets() -> (Model, SelfContact, Vec<Vec3>) {
@@ -507,20 +505,11 @@ mod tests {
         for s in &mut approach[n..] {
             *s = Vec3::new(0.0, -1.0, 0.0);
         }
-        let quadratic = |v: &[Vec3]| {
-            let mut hv = vec![Vec3::ZERO; v.len()];
-            terms.add_product(&model, v, &mut hv);
-            hv.iter().zip(v).map(|(a, b)| a.dot(*b)).sum::<Real>()
-        };
-        assert!(quadratic(&approach) > 0.0);
+        let product = |v: &[Vec3], hv: &mut [Vec3]| terms.add_product(&model, v, hv);
+        assert!(quadratic(product, &approach) > 0.0);
         for seed in 0..5 {
-            let random: Vec<Vec3> = (0..y.len())
-                .map(|k| {
-                    let a = (k + 31 * seed) as Real;
-                    Vec3::new((1.3 * a).sin(), (2.1 * a).cos(), (0.7 * a).sin())
-                })
-                .collect();
-            assert!(quadratic(&random) >= 0.0);
+            let random = wave(y.len(), 31 * seed, [1.3, 2.1, 0.7]);
+            assert!(quadratic(product, &random) >= 0.0);
         }
     }
 
@@ -588,15 +577,9 @@ mod tests {
                 assert!(push.length() <= l.limit * (1.0 + 1e-12));
             }
             for seed in 0..4 {
-                let v: Vec<Vec3> = (0..y.len())
-                    .map(|k| {
-                        let a = (k + 17 * seed) as Real;
-                        Vec3::new((0.9 * a).sin(), (1.7 * a).cos(), (2.3 * a).sin())
-                    })
-                    .collect();
-                let mut hv = vec![Vec3::ZERO; v.len()];
-                friction.add_product(&model, &v, &mut hv);
-                assert!(hv.iter().zip(&v).map(|(a, b)| a.dot(*b)).sum::<Real>() >= 0.0);
+                let v = wave(y.len(), 17 * seed, [0.9, 1.7, 2.3]);
+                let product = |v: &[Vec3], hv: &mut [Vec3]| friction.add_product(&model, v, hv);
+                assert!(quadratic(product, &v) >= 0.0);
             }
         }
     }
