@@ -242,6 +242,8 @@ pub struct SceneBench {
     pub contact_pairs_mean: Real,
     /// The same, the largest over the steps.
     pub contact_pairs_max: usize,
+    /// Broad-phase candidate pairs at the end of a step, mean over the steps.
+    pub candidate_pairs_mean: Real,
     /// Vertices clamped by the final CCD pass, summed over all steps.
     pub clamped_vertices: usize,
     /// Fraction of steps whose iterations stopped at `max_iterations`.
@@ -272,6 +274,7 @@ pub fn bench_scene(
     let mut timings = StepTimings::default();
     let mut linear = 0;
     let (mut iterations, mut pairs_sum, mut pairs_max, mut clamped) = (0, 0, 0, 0);
+    let mut candidates = 0;
     let (mut at_cap, mut unsolved, mut worst) = (0usize, 0usize, 0.0 as Real);
     let started = Instant::now();
     for step in 0..steps {
@@ -283,6 +286,7 @@ pub fn bench_scene(
         linear += report.linear_iterations;
         pairs_sum += report.contact_pairs;
         pairs_max = pairs_max.max(report.contact_pairs);
+        candidates += report.candidate_pairs;
         clamped += report.clamped_vertices;
         at_cap += report.at_cap as usize;
         unsolved += (report.force_residual > params.force_tolerance) as usize;
@@ -314,6 +318,7 @@ pub fn bench_scene(
         linear_per_iteration: linear as Real / iterations.max(1) as Real,
         contact_pairs_mean: pairs_sum as Real / steps as Real,
         contact_pairs_max: pairs_max,
+        candidate_pairs_mean: candidates as Real / steps as Real,
         clamped_vertices: clamped,
         steps_at_cap: at_cap as Real / steps as Real,
         force_residual_max: worst,

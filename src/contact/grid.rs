@@ -65,6 +65,16 @@ impl Aabb {
         }
     }
 
+    /// The Euclidean distance between the two boxes (0 when they overlap): a lower bound of
+    /// the distance between any point of one and any point of the other.
+    #[inline]
+    pub fn distance(&self, other: &Self) -> Real {
+        let gap = (self.min - other.max)
+            .max(other.min - self.max)
+            .max(Vec3::ZERO);
+        gap.length()
+    }
+
     /// The largest side length.
     pub fn extent(&self) -> Real {
         (self.max - self.min).max_element()

@@ -281,71 +281,51 @@ impl ContactTopology {
             .collect();
         self.triangle_tree.refit(&tri_boxes);
         self.edge_tree.refit(&edge_boxes);
-        let is_renewed = |v: u32| renewed.is_none_or(|d| d[v as usize]);
-        let touches = |vs: &[u32]| vs.iter().any(|&v| is_renewed(v));
-        let (triangle_tree, edge_tree) = (&self.triangle_tree, &self.edge_tree);
-        // vertex–triangle: each (renewed) vertex's box grown by the reach against the
-        // triangle tree
-        let mut vt: Vec<(u32, u32)> = self
-            .vertices
-            .par_iter()
-            .enumerate()
-            .filter(|(_, &v)| is_renewed(v))
-            .flat_map_iter(|(k, &v)| {
-                let query = boxes[v as usize].inflated(r);
-                let mut found = Vec::new();
-                triangle_tree.query(&query, &tri_boxes, |t| found.push((k as u32, t)));
-                found
-            })
-            .collect();
-        if let Some(renewed) = renewed {
-            // triangles with a renewed vertex against the vertices that were not renewed
-            let vertex_boxes: Vec<Aabb> = self
+        // the vertex tree serves only the incremental query
+        let vertex_boxes: Vec<Aabb> = if renewed.is_some() {
+            let b: Vec<Aabb> = self
                 .vertices
                 .par_iter()
                 .map(|&v| boxes[v as usize].inflated(r))
                 .collect();
-            self.vertex_tree.refit(&vertex_boxes);
-            let (vertices, vertex_tree) = (&self.vertices, &self.vertex_tree);
-            let mut from_triangles: Vec<(u32, u32)> = self
-                .triangles
-                .par_iter()
-                .enumerate()
-                .filter(|(_, t)| touches(&t[..]))
-                .flat_map_iter(|(t, _)| {
-                    let mut found = Vec::new();
-                    vertex_tree.query(&tri_boxes[t], &vertex_boxes, |k| {
-                        if !renewed[vertices[k as usize] as usize] {
-                            found.push((k, t as u32));
-                        }
-                    });
-                    found
-                })
-                .collect();
-            vt.append(&mut from_triangles);
-        }
-        // edge–edge: each (touching) edge against the edge tree, each pair once (i < j, or
-        // only from the touching side)
-        let edges = &self.edges;
-        let ee: Vec<(u32, u32)> = (0..edges.len() as u32)
-            .into_par_iter()
-            .filter(|&i| touches(&edges[i as usize][..]))
-            .flat_map_iter(|i| {
-                let mut found = Vec::new();
-                edge_tree.query(&edge_boxes[i as usize], &edge_boxes, |j| {
-                    if j > i {
-                        found.push((i, j));
-                    } else if j < i && !touches(&edges[j as usize][..]) {
-                        found.push((j, i)); // as the full query lists it
-                    }
-                });
-                found
-            })
-            .collect();
+            self.vertex_tree.refit(&b);
+            b
+        } else {
+            Vec::new()
+        };
+        let is_renewed = |v: u32| renewed.is_none_or(|d| d[v as usize]);
+        let touches = |vs: &[u32]| vs.iter().any(|&v| is_renewed(v));
         let membrane = |v: u32| self.membrane_of[v as usize];
+        let split = |kind: PairKind| {
+            if kind == PairKind::VertexTriangle {
+                1
+            } else {
+                2
+            }
+        };
         let make = |kind: PairKind, vertices: [u32; 4]| -> Option<(ContactPair, Real)> {
             let (ma, mb) = (membrane(vertices[0]), membrane(vertices[3]));
             let mut barrier = self.barrier(ma, mb);
+            // cheap tests first: the primitives' boxes bound their distance from below while
+            // every vertex stays in its box, and for one membrane the closest rest vertices
+            // bound the rest distance (hence the scaled reach) from above
+            let (a, b) = vertices.split_at(split(kind));
+            let apart = union(a).distance(&union(b));
+            if apart > barrier.reach() {
+                return None;
+            }
+            if ma == mb {
+                let nearest = a
+                    .iter()
+                    .flat_map(|&p| {
+                        b.iter()
+                            .map(move |&q| (rest[p as usize] - rest[q as usize]).length())
+                    })
+                    .fold(Real::INFINITY, Real::min);
+                if apart > 0.5 * nearest {
+                    return None;
+                }
+            }
             let friction =
                 self.membrane_friction[ma as usize].max(self.membrane_friction[mb as usize]);
             let mut pair = ContactPair {
@@ -356,6 +336,7 @@ impl ContactTopology {
                 weight: 1.0,
             };
             let (value, closest) = keep(&pair);
+            let closest = closest.max(apart);
             if closest > barrier.reach() {
                 return None;
             }
@@ -374,28 +355,76 @@ impl ContactTopology {
             }
             Some((pair, value))
         };
-        let mut pairs: Vec<(ContactPair, Real)> = vt
-            .into_par_iter()
-            .filter_map(|(v, t)| {
-                let (v, t) = (self.vertices[v as usize], self.triangles[t as usize]);
-                if t.contains(&v) {
-                    return None;
-                }
-                make(PairKind::VertexTriangle, [v, t[0], t[1], t[2]])
+        // the pairs are made (and pruned) as the trees report them: the raw overlaps of a fine
+        // mesh are many times the candidates and are never stored
+        let (vertices, triangles, edges) = (&self.vertices, &self.triangles, &self.edges);
+        let vertex_triangle = |k: u32, t: u32| {
+            let (v, t) = (vertices[k as usize], triangles[t as usize]);
+            if t.contains(&v) {
+                return None;
+            }
+            make(PairKind::VertexTriangle, [v, t[0], t[1], t[2]])
+        };
+        let edge_edge = |i: u32, j: u32| {
+            let (a, b) = (edges[i as usize], edges[j as usize]);
+            if a.iter().any(|v| b.contains(v)) {
+                return None;
+            }
+            make(PairKind::EdgeEdge, [a[0], a[1], b[0], b[1]])
+        };
+        let (triangle_tree, edge_tree) = (&self.triangle_tree, &self.edge_tree);
+        // vertex–triangle: each (renewed) vertex's box grown by the reach against the
+        // triangle tree
+        let mut pairs: Vec<(ContactPair, Real)> = vertices
+            .par_iter()
+            .enumerate()
+            .filter(|(_, &v)| is_renewed(v))
+            .flat_map_iter(|(k, &v)| {
+                let query = boxes[v as usize].inflated(r);
+                let mut found = Vec::new();
+                triangle_tree.query(&query, &tri_boxes, |t| {
+                    found.extend(vertex_triangle(k as u32, t));
+                });
+                found
             })
             .collect();
-        pairs.extend(
-            ee.into_par_iter()
-                .filter_map(|(i, j)| {
-                    let (a, b) = (self.edges[i as usize], self.edges[j as usize]);
-                    let shared = a.iter().any(|v| b.contains(v));
-                    if shared {
-                        return None;
-                    }
-                    make(PairKind::EdgeEdge, [a[0], a[1], b[0], b[1]])
+        if let Some(renewed) = renewed {
+            // triangles with a renewed vertex against the vertices that were not renewed
+            let (vertex_tree, vertex_boxes) = (&self.vertex_tree, &vertex_boxes);
+            let from_triangles: Vec<(ContactPair, Real)> = triangles
+                .par_iter()
+                .enumerate()
+                .filter(|(_, t)| touches(&t[..]))
+                .flat_map_iter(|(t, _)| {
+                    let mut found = Vec::new();
+                    vertex_tree.query(&tri_boxes[t], vertex_boxes, |k| {
+                        if !renewed[vertices[k as usize] as usize] {
+                            found.extend(vertex_triangle(k, t as u32));
+                        }
+                    });
+                    found
                 })
-                .collect::<Vec<_>>(),
-        );
+                .collect();
+            pairs.extend(from_triangles);
+        }
+        // edge–edge: each (touching) edge against the edge tree, each pair once (i < j, or
+        // only from the touching side)
+        let from_edges: Vec<(ContactPair, Real)> = (0..edges.len() as u32)
+            .into_par_iter()
+            .filter(|&i| touches(&edges[i as usize][..]))
+            .flat_map_iter(|i| {
+                let mut found = Vec::new();
+                edge_tree.query(&edge_boxes[i as usize], &edge_boxes, |j| {
+                    if j > i {
+                        found.extend(edge_edge(i, j));
+                    } else if j < i && !touches(&edges[j as usize][..]) {
+                        found.extend(edge_edge(j, i)); // as the full query lists it
+                    }
+                });
+                found
+            })
+            .collect();
+        pairs.extend(from_edges);
         // a primitive pair that is degenerate at rest (zero rest distance) gets no barrier
         pairs.retain(|(p, _)| p.barrier.thickness > 0.0);
         pairs
@@ -480,6 +509,100 @@ mod tests {
         assert!(pairs
             .iter()
             .any(|p| p.vertices[0] < 25 && p.vertices[3] >= 25));
+    }
+
+    #[test]
+    fn every_pair_that_can_come_within_its_reach_inside_the_boxes_is_a_candidate() {
+        // a mesh finer than the reach (5 mm spacing, reach 7.5 mm): the pruning by box
+        // distance and rest neighbours matters, and must stay conservative
+        let mut b = ModelBuilder::default();
+        let sheet = crate::mesh::generators::rectangle_grid(0.05, 0.05, 11, 11);
+        let params = MembraneParams::default();
+        b.add_membrane(&sheet, &params).unwrap();
+        b.add_membrane(&sheet.translated(Vec3::new(0.0, 0.004, 0.0)), &params)
+            .unwrap();
+        let model = b.build().unwrap();
+        let rest = &model.rest_positions;
+        let mut topo = ContactTopology::new(&model, 4.0, 0.1);
+        let mut seed = 7u64;
+        let mut uniform = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as Real / (1u64 << 53) as Real
+        };
+        // boxes around a moved copy of the rest state, 1.5 mm margin
+        let boxes: Vec<Aabb> = rest
+            .iter()
+            .map(|&p| {
+                let moved = p + Vec3::new(uniform(), uniform(), uniform()) * 0.002;
+                Aabb::of_points(&[p, moved]).inflated(1.5e-3)
+            })
+            .collect();
+        let pairs = topo.candidates(&boxes, rest);
+        let listed: std::collections::HashSet<(u8, [u32; 4])> =
+            pairs.iter().map(|p| (p.kind as u8, p.vertices)).collect();
+        // every non-adjacent primitive pair, with its (rest-scaled) reach
+        let mut all = Vec::new();
+        for &v in &topo.vertices {
+            for t in &topo.triangles {
+                if !t.contains(&v) {
+                    all.push((PairKind::VertexTriangle, [v, t[0], t[1], t[2]]));
+                }
+            }
+        }
+        for (i, a) in topo.edges.iter().enumerate() {
+            for b in &topo.edges[i + 1..] {
+                if !a.iter().any(|v| b.contains(v)) {
+                    all.push((PairKind::EdgeEdge, [a[0], a[1], b[0], b[1]]));
+                }
+            }
+        }
+        let reach = |kind: PairKind, vertices: [u32; 4]| {
+            let (ma, mb) = (
+                model.membrane_of[vertices[0] as usize],
+                model.membrane_of[vertices[3] as usize],
+            );
+            let mut barrier = topo.barrier(ma, mb);
+            let pair = ContactPair {
+                kind,
+                vertices,
+                barrier,
+                friction: 0.0,
+                weight: 1.0,
+            };
+            if ma == mb {
+                barrier.thickness = barrier
+                    .thickness
+                    .min(0.5 * pair.distance(rest) / (1.0 + 4.0));
+            }
+            (pair, barrier.thickness * (1.0 + 4.0))
+        };
+        let mut within = 0;
+        for _ in 0..6 {
+            let x: Vec<Vec3> = boxes
+                .iter()
+                .map(|b| b.min + (b.max - b.min) * Vec3::new(uniform(), uniform(), uniform()))
+                .collect();
+            for &(kind, vertices) in &all {
+                let (pair, r) = reach(kind, vertices);
+                if pair.distance(&x) < r {
+                    within += 1;
+                    assert!(
+                        listed.contains(&(kind as u8, vertices)),
+                        "{kind:?} {vertices:?} missed"
+                    );
+                }
+            }
+        }
+        assert!(within > 100, "the test sees pairs within reach: {within}");
+        // and the pruning keeps fewer than the box overlaps
+        assert!(
+            pairs.len() < brute(&topo, &boxes),
+            "{} of {}",
+            pairs.len(),
+            brute(&topo, &boxes)
+        );
     }
 
     #[test]

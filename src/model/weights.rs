@@ -28,6 +28,13 @@ use rayon::prelude::*;
 /// Smallest weight kept (a weight clamped here leaves a small first moment).
 pub const MIN_BOND_WEIGHT: Real = 0.05;
 
+/// A vertex's first moment below this fraction of its bonds' summed length is rounding.
+const NOISE_MOMENT: Real = 1e-10;
+
+/// CG stops when `|r|²` has not fallen by [`STALL_FACTOR`] over this many iterations.
+const STALL_WINDOW: usize = 50;
+const STALL_FACTOR: Real = 0.98;
+
 /// The CSR bond structure the weights are computed on.
 pub struct BondGraph<'a> {
     /// Rest positions.
@@ -86,24 +93,27 @@ fn dot(a: &[Vec3], b: &[Vec3]) -> Real {
 /// Returned per CSR bond (`ω_ij` at bond `i → j` equals `ω_ji` at `j → i`).
 pub fn first_moment_weights(graph: &BondGraph) -> Vec<Real> {
     let n = graph.positions.len();
+    // a first moment at the rounding level of its bonds is a symmetric 1-ring (a regular
+    // grid, a tube): it stays zero, so that rounding noise is never "solved" for
     let rhs: Vec<Vec3> = (0..n)
         .map(|j| {
             if !graph.interior[j] {
                 return Vec3::ZERO;
             }
-            let sum: Vec3 = graph.bonds(j).map(|b| graph.bond(b).1).sum();
-            graph.tangent(j, sum)
+            let (sum, size) = graph
+                .bonds(j)
+                .map(|b| graph.bond(b).1)
+                .fold((Vec3::ZERO, 0.0), |(s, l), m| (s + m, l + m.length()));
+            let moment = graph.tangent(j, sum);
+            if moment.length() <= NOISE_MOMENT * size {
+                Vec3::ZERO
+            } else {
+                moment
+            }
         })
         .collect();
-    let scale: Real = graph
-        .moments
-        .iter()
-        .map(|m| m.length_squared())
-        .sum::<Real>()
-        .max(1e-300);
-    let rhs_norm = dot(&rhs, &rhs);
     let mut lambda = vec![Vec3::ZERO; n];
-    if rhs_norm > 1e-28 * scale {
+    if rhs.iter().any(|m| *m != Vec3::ZERO) {
         solve(graph, &rhs, &mut lambda);
     }
     let mut weights = Vec::with_capacity(graph.neighbor.len());
@@ -152,7 +162,11 @@ fn solve(graph: &BondGraph, rhs: &[Vec3], lambda: &mut [Vec3]) {
     let mut ap = vec![Vec3::ZERO; n];
     let mut rz = dot(&r, &z);
     let target = 1e-24 * dot(rhs, rhs);
-    for _ in 0..20 * n.max(50) {
+    // the projected system need not be consistent (the tangent planes of a curved surface):
+    // its residual then stalls, and rounding makes CG diverge beyond that point; it stops
+    // there with the best iterate of its checkpoints
+    let mut best = (dot(&r, &r), lambda.to_vec());
+    for it in 1..=20 * n.max(50) {
         graph.apply(&p, &mut ap);
         let pap = dot(&p, &ap);
         if pap <= 0.0 {
@@ -166,8 +180,20 @@ fn solve(graph: &BondGraph, rhs: &[Vec3], lambda: &mut [Vec3]) {
         r.par_iter_mut()
             .zip(&ap)
             .for_each(|(ri, api)| *ri -= *api * alpha);
-        if dot(&r, &r) <= target {
+        let rr = dot(&r, &r);
+        if rr <= target {
             break;
+        }
+        if it % STALL_WINDOW == 0 {
+            let improved = rr < STALL_FACTOR * best.0;
+            if rr < best.0 {
+                best.0 = rr;
+                best.1.copy_from_slice(lambda);
+            }
+            if !improved {
+                lambda.copy_from_slice(&best.1);
+                break;
+            }
         }
         precondition(&r, &mut z);
         let rz_next = dot(&r, &z);
@@ -176,5 +202,70 @@ fn solve(graph: &BondGraph, rhs: &[Vec3], lambda: &mut [Vec3]) {
         p.par_iter_mut()
             .zip(&z)
             .for_each(|(pi, zi)| *pi = *zi + *pi * beta);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mesh::generators;
+    use crate::model::{MembraneParams, Model, ModelBuilder};
+    use std::time::Instant;
+
+    fn model(mesh: &crate::mesh::TriMesh) -> Model {
+        let mut b = ModelBuilder::default();
+        b.add_membrane(mesh, &MembraneParams::default()).unwrap();
+        b.build().unwrap()
+    }
+
+    #[test]
+    fn a_symmetric_fine_tube_keeps_unit_weights_and_builds_quickly() {
+        // 20K vertices: the summed rounding of its (zero) first moments once passed the old
+        // global threshold, and CG then "solved" noise for 20 n iterations (about 15 s)
+        let clock = Instant::now();
+        let m = model(&generators::tube(0.25, 1.0, 224, 90));
+        assert!(m.bond_weight.iter().all(|&w| w == 1.0));
+        assert!(clock.elapsed().as_secs_f64() < 20.0);
+    }
+
+    #[test]
+    fn an_irregular_sheet_gets_weights_with_a_vanishing_tangential_first_moment() {
+        let m = model(&generators::jittered_grid(1.0, 0.5, 41, 21, 0.1, 5));
+        let (mut worst, mut before): (Real, Real) = (0.0, 0.0);
+        let mut checked = 0;
+        let lo = m
+            .rest_positions
+            .iter()
+            .fold(Vec3::INFINITY, |a, &p| a.min(p));
+        let hi = m
+            .rest_positions
+            .iter()
+            .fold(Vec3::NEG_INFINITY, |a, &p| a.max(p));
+        for i in 0..m.vertex_count() {
+            let bonds = m.bonds(i);
+            let rest =
+                |b: usize| m.rest_positions[m.bond_neighbor[b] as usize] - m.rest_positions[i];
+            // interior vertices of the flat sheet: none of the border's (spacing 0.025)
+            let p = m.rest_positions[i];
+            let border = (p - lo).min(hi - p);
+            // (a weight clamped at MIN_BOND_WEIGHT leaves a moment)
+            if border.x.min(border.z) < 0.01
+                || bonds.clone().any(|b| m.bond_weight[b] <= MIN_BOND_WEIGHT)
+            {
+                continue;
+            }
+            checked += 1;
+            let size: Real = bonds.clone().map(|b| rest(b).length()).sum();
+            let weighted: Vec3 = bonds.clone().map(|b| rest(b) * m.bond_weight[b]).sum();
+            let plain: Vec3 = bonds.map(rest).sum();
+            worst = worst.max(weighted.length() / size);
+            before = before.max(plain.length() / size);
+        }
+        assert!(before > 0.05, "the jittered sheet is irregular: {before}");
+        assert!(checked > 500, "{checked} vertices checked");
+        assert!(
+            worst < 1e-6,
+            "first moment left: {worst:.3e} of {before:.3e}"
+        );
     }
 }

@@ -375,7 +375,7 @@ pub fn run_scene_with_warnings(
 }
 
 /// The keys every line of `stats.jsonl` has beyond [`FrameStats`]'s fixed fields.
-pub const STEP_STATS_KEYS: [&str; 12] = [
+pub const STEP_STATS_KEYS: [&str; 13] = [
     "linear_iterations",
     "force_residual",
     "force_residual_mean",
@@ -383,6 +383,7 @@ pub const STEP_STATS_KEYS: [&str; 12] = [
     "steps_unsolved",
     "obstacle_contacts",
     "contact_pairs",
+    "candidate_pairs",
     "clamped_vertices",
     "global_ms",
     "broad_phase_ms",
@@ -414,6 +415,8 @@ pub struct StepTotals {
     pub obstacle_contacts: usize,
     /// Self-contact pairs: the largest `StepReport::contact_pairs` of the frame's steps.
     pub contact_pairs: usize,
+    /// Broad-phase candidate pairs: the largest `StepReport::candidate_pairs` of the frame.
+    pub candidate_pairs: usize,
     /// Vertices clamped by the final CCD pass, summed over the steps.
     pub clamped_vertices: usize,
     /// Time by phase, summed over the steps [s].
@@ -432,6 +435,7 @@ impl StepTotals {
         self.steps += 1;
         self.obstacle_contacts = report.obstacle_contacts;
         self.contact_pairs = self.contact_pairs.max(report.contact_pairs);
+        self.candidate_pairs = self.candidate_pairs.max(report.candidate_pairs);
         self.clamped_vertices += report.clamped_vertices;
         self.timings += report.timings;
     }
@@ -447,6 +451,7 @@ impl StepTotals {
             Value::from(self.steps_unsolved),
             Value::from(self.obstacle_contacts),
             Value::from(self.contact_pairs),
+            Value::from(self.candidate_pairs),
             Value::from(self.clamped_vertices),
             Value::from(t.global * 1e3),
             Value::from(t.broad_phase * 1e3),

@@ -104,6 +104,13 @@ impl SolverMethod {
         self == SolverMethod::NewtonPcg
     }
 
+    /// Whether the method has self-contact and the friction between membranes in its potential
+    /// (`solver::self_contact::newton`) rather than in the paper's local step and a friction
+    /// pass.
+    pub fn has_contact_potential(self) -> bool {
+        self == SolverMethod::NewtonPcg
+    }
+
     /// Whether the method checks the energy every [`CHECK_INTERVAL`] iterations.
     pub fn checks_energy(self) -> bool {
         self.chebyshev() || self.descent()

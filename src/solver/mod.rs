@@ -167,6 +167,8 @@ pub struct StepReport {
     pub obstacle_contacts: usize,
     /// Self-contact pairs (vertex–triangle + edge–edge) active in the last local step.
     pub contact_pairs: usize,
+    /// Candidate pairs of the broad phase at the end of the step (what the contact phases scan).
+    pub candidate_pairs: usize,
     /// Vertices the final CCD pass had to clamp.
     pub clamped_vertices: usize,
     /// Where the step's time went [s].
@@ -254,7 +256,12 @@ impl Solver {
             inverse_diagonal: Vec::new(),
             product: Vec::new(),
             contacts: vec![local::ObstacleContact::default(); n],
-            self_contact: SelfContact::new(model, &params.contact, params.time_step),
+            self_contact: SelfContact::new(
+                model,
+                &params.contact,
+                params.time_step,
+                !params.method.has_contact_potential(),
+            ),
             previous: Vec::new(),
             potential_trace: None,
             acceleration: Acceleration::default(),
@@ -285,10 +292,17 @@ impl Solver {
         let mut last_local_step = 0;
         self.linear_iterations = 0;
         let force_tolerance = self.params.force_tolerance;
+        let contact_seconds = |s: &Self| {
+            s.self_contact.as_ref().map_or(0.0, |c| {
+                c.timings.broad_phase + c.timings.ccd + c.timings.local
+            })
+        };
         for k in 0..self.params.max_iterations {
             let clock = Instant::now();
+            let in_contact = contact_seconds(self);
             let moved = self.iteration(model, state, k, &mut last_local_step);
-            timings.global += clock.elapsed().as_secs_f64();
+            // the contact phases inside the iteration are counted as their own
+            timings.global += clock.elapsed().as_secs_f64() - (contact_seconds(self) - in_contact);
             self.trace_potential(model);
             report.iterations = k + 1;
             report.residual = moved;
@@ -319,7 +333,7 @@ impl Solver {
         if self.iterate.iter().any(|p| !p.is_finite()) {
             return Err(self.divergence(model, state.time));
         }
-        let in_potential = self.params.method.has_obstacle_barrier();
+        let in_potential = self.params.method.has_contact_potential();
         if let Some(contact) = self.self_contact.as_mut() {
             // newton-pcg has the self-contact barrier in its potential: no local step
             if last_local_step != report.iterations && !in_potential {
@@ -331,6 +345,7 @@ impl Solver {
             }
             report.clamped_vertices = contact.finish_step(model, &mut self.iterate);
             report.contact_pairs = contact.active_pairs;
+            report.candidate_pairs = contact.candidates().len();
             timings += contact.timings;
         }
         let clock = Instant::now();
@@ -365,7 +380,7 @@ impl Solver {
         let frequency = self.params.contact.frequency;
         // newton-pcg has the obstacles and self-contact in its potential: no projection, no
         // local step around its iteration
-        let in_potential = self.params.method.has_obstacle_barrier();
+        let in_potential = self.params.method.has_contact_potential();
         if self.self_contact.is_some() && !in_potential {
             if self.previous.len() != self.iterate.len() {
                 self.previous = vec![Vec3::ZERO; self.iterate.len()];

@@ -69,8 +69,11 @@ pub struct SelfContact {
     /// the cap: while `2 (since + max motion)` stays below it no other pair can be within
     /// reach, so `pairs_within` scans only these (a cache: the same result as a full scan).
     close: Option<(Real, Vec<u32>)>,
-    /// How far the descent can move a pair's primitives towards each other [m].
+    /// How far the local step's descent can move a pair's primitives towards each other [m]
+    /// (0 when the solver has no local step: `newton-pcg`).
     slack: Real,
+    /// Per vertex: the margin its query box is grown by [m] (see [`vertex_margins`]).
+    margin: Vec<Real>,
     /// The solver's time step h [s].
     time_step: Real,
     /// The global iterate before the local step (the quadratic term's centre).
@@ -180,16 +183,67 @@ fn drift_of(p: &ContactPair, values: &[Real]) -> Real {
     p.vertices.iter().map(|&v| values[v as usize]).sum()
 }
 
+/// The largest query-box margin as a fraction of the longest rest edge at a vertex.
+const EDGE_MARGIN: Real = 0.1;
+
+/// Per vertex, the margin of its query box: `min(margin × R, EDGE_MARGIN × ℓ_v)`, with `R`
+/// the largest barrier reach and `ℓ_v` the longest rest edge at the vertex.
+///
+/// Every pair within `reach + 2 × (box motion)` of each other stays a candidate, and a pair of
+/// one membrane that is close at rest has its reach cut to half its rest distance
+/// (`ContactTopology::candidates`). On a mesh finer than the reach a margin of the reach would
+/// keep every pair within several reaches — dozens of rest neighbours per vertex, all of them
+/// scanned in every iteration (the 20K-vertex twisting cylinder: 5M candidates, none within
+/// reach). Tied to the edge length, the margin keeps those out; the boxes are then left (and
+/// re-queried, incrementally) more often. The margin only sets how often the list is renewed,
+/// never which pairs are in reach: `boxes_hold` guards the list.
+fn vertex_margins(model: &Model, topology: &ContactTopology, margin: Real) -> Vec<Real> {
+    let reach = topology.max_reach;
+    let mut longest = vec![0.0 as Real; model.vertex_count()];
+    for &[a, b] in &topology.edges {
+        let l = (model.rest_positions[a as usize] - model.rest_positions[b as usize]).length();
+        for v in [a, b] {
+            longest[v as usize] = longest[v as usize].max(l);
+        }
+    }
+    longest
+        .into_iter()
+        .map(|l| {
+            let m = margin * reach;
+            if l > 0.0 {
+                m.min(EDGE_MARGIN * l)
+            } else {
+                m
+            }
+        })
+        .collect()
+}
+
 impl SelfContact {
     /// Self-contact for `model`, or `None` when disabled or there are no triangles.
-    pub fn new(model: &Model, params: &ContactParams, time_step: Real) -> Option<Self> {
+    /// `local_step`: whether the solver runs the paper's local step (its descent moves
+    /// vertices after the clamp, so the broad phase keeps pairs within the reach plus the
+    /// descent's travel).
+    pub fn new(
+        model: &Model,
+        params: &ContactParams,
+        time_step: Real,
+        local_step: bool,
+    ) -> Option<Self> {
         if !params.enabled || model.triangles.is_empty() {
             return None;
         }
         let n = model.vertex_count();
+        let topology = ContactTopology::new(model, params.barrier_support, params.separation);
+        let slack = if local_step {
+            2.0 * params.iterations as Real * params.separation * max_thickness(model)
+        } else {
+            0.0
+        };
         Some(SelfContact {
             params: *params,
-            topology: ContactTopology::new(model, params.barrier_support, params.separation),
+            margin: vertex_margins(model, &topology, params.margin),
+            topology,
             boxes: vec![
                 Aabb {
                     min: Vec3::ZERO,
@@ -208,7 +262,7 @@ impl SelfContact {
             drift_since_slack: 0.0,
             close: None,
             time_step,
-            slack: 2.0 * params.iterations as Real * params.separation * max_thickness(model),
+            slack,
             target: vec![Vec3::ZERO; n],
             near: Vec::new(),
             descent: DescentScratch::default(),
@@ -334,7 +388,6 @@ impl SelfContact {
     /// — a re-query costs the pairs that change, not all pairs.
     fn query(&mut self, model: &Model, sets: &[&[Vec3]]) {
         let clock = Instant::now();
-        let margin = self.params.margin * self.topology.max_reach;
         let n = self.boxes.len();
         let means: Vec<Vec3> = sets.iter().map(|s| mean_position(s)).collect();
         let shifts_from =
@@ -372,7 +425,7 @@ impl SelfContact {
                 min = min.min(s[v] - *shift);
                 max = max.max(s[v] - *shift);
             }
-            *b = Aabb { min, max }.inflated(margin);
+            *b = Aabb { min, max }.inflated(self.margin[v]);
         });
         // prune pairs that cannot come within reach while their vertices stay in their boxes:
         // the distance changes by at most the largest move inside a box of either primitive

@@ -86,7 +86,7 @@ fn print_header(r: &SceneBench) {
     );
     println!("ms per simulated frame (1/60 s):");
     println!(
-        "{:>7} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8} {:>11} {:>9} {:>8} {:>7} {:>9} {:>10}",
+        "{:>7} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8} {:>11} {:>9} {:>10} {:>8} {:>7} {:>9} {:>10}",
         "threads",
         "total",
         "global",
@@ -98,6 +98,7 @@ fn print_header(r: &SceneBench) {
         "cg/iter",
         "pairs mean",
         "pairs max",
+        "candidates",
         "clamped",
         "at cap",
         "unsolved",
@@ -107,7 +108,7 @@ fn print_header(r: &SceneBench) {
 
 fn print_row(r: &SceneBench) {
     println!(
-        "{:>7} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>9.2} {:>8.1} {:>11.1} {:>9} {:>8} {:>6.0}% {:>8.0}% {:>10.2e}",
+        "{:>7} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>9.2} {:>8.1} {:>11.1} {:>9} {:>10.0} {:>8} {:>6.0}% {:>8.0}% {:>10.2e}",
         r.threads,
         r.ms_per_frame,
         r.global_ms,
@@ -119,6 +120,7 @@ fn print_row(r: &SceneBench) {
         r.linear_per_iteration,
         r.contact_pairs_mean,
         r.contact_pairs_max,
+        r.candidate_pairs_mean,
         r.clamped_vertices,
         r.steps_at_cap * 100.0,
         r.steps_unsolved * 100.0,

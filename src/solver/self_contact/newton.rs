@@ -462,7 +462,7 @@ mod tests {
         for (k, p) in y[n..].iter_mut().enumerate() {
             p.y = xi * (1.3 + 0.4 * ((k as Real) * 0.7).sin());
         }
-        let mut contact = SelfContact::new(&model, &ContactParams::default(), 1e-3).unwrap();
+        let mut contact = SelfContact::new(&model, &ContactParams::default(), 1e-3, false).unwrap();
         contact.begin_step(&model, &y, &y);
         (model, contact, y)
     }
