@@ -207,6 +207,16 @@ impl ContactTopology {
         }
     }
 
+    /// The contact vertices with ids in `range` (a membrane's), as a slice of
+    /// [`ContactTopology::vertices`].
+    pub fn vertices_in(&self, range: std::ops::Range<usize>) -> &[u32] {
+        let lo = self
+            .vertices
+            .partition_point(|&v| (v as usize) < range.start);
+        let hi = self.vertices.partition_point(|&v| (v as usize) < range.end);
+        &self.vertices[lo..hi]
+    }
+
     /// Whether every vertex position of `x` lies in its query box.
     ///
     /// `shift` is subtracted from every position first (the boxes may follow a common
@@ -224,7 +234,7 @@ impl ContactTopology {
     /// barrier in the rest state (a fine mesh with a large d̂); their thickness and support
     /// are scaled down so that the reach is half the rest distance.
     pub fn candidates(&mut self, boxes: &[Aabb], rest: &[Vec3]) -> Vec<ContactPair> {
-        self.candidates_where(boxes, rest, |_| (0.0, Real::NEG_INFINITY))
+        self.candidates_where(boxes, rest, 0.0, |_| (0.0, Real::NEG_INFINITY))
             .into_iter()
             .map(|(p, _)| p)
             .collect()
@@ -235,13 +245,19 @@ impl ContactTopology {
     /// bound is beyond its barrier's reach is dropped. The bound is tested against the unscaled
     /// barrier first (its reach is the larger), so the rest distance of the scaling is only
     /// measured for the pairs that pass, and then against the scaled one.
+    ///
+    /// `cross_slack`: how far the boxes of two different membranes can move relative to each
+    /// other on top of what the boxes hold (their frames follow each membrane's own mean
+    /// motion, see `solver::self_contact`); pairs of two membranes are kept within the reach
+    /// plus it.
     pub fn candidates_where(
         &mut self,
         boxes: &[Aabb],
         rest: &[Vec3],
+        cross_slack: Real,
         keep: impl Fn(&ContactPair) -> (Real, Real) + Sync,
     ) -> Vec<(ContactPair, Real)> {
-        self.candidates_in(boxes, rest, None, keep)
+        self.candidates_in(boxes, rest, None, cross_slack, keep)
     }
 
     /// The candidate pairs that have a vertex `v` with `renewed[v]` (indexed by vertex id),
@@ -255,9 +271,10 @@ impl ContactTopology {
         boxes: &[Aabb],
         rest: &[Vec3],
         renewed: &[bool],
+        cross_slack: Real,
         keep: impl Fn(&ContactPair) -> (Real, Real) + Sync,
     ) -> Vec<(ContactPair, Real)> {
-        self.candidates_in(boxes, rest, Some(renewed), keep)
+        self.candidates_in(boxes, rest, Some(renewed), cross_slack, keep)
     }
 
     /// Candidates among all pairs (`renewed` = None) or those touching a renewed vertex.
@@ -266,9 +283,11 @@ impl ContactTopology {
         boxes: &[Aabb],
         rest: &[Vec3],
         renewed: Option<&[bool]>,
+        cross_slack: Real,
         keep: impl Fn(&ContactPair) -> (Real, Real) + Sync,
     ) -> Vec<(ContactPair, Real)> {
-        let r = self.max_reach;
+        // the trees look as far as a pair of two membranes can need
+        let r = self.max_reach + cross_slack;
         let union = |vs: &[u32]| {
             vs.iter()
                 .fold(boxes[vs[0] as usize], |b, &v| b.union(boxes[v as usize]))
@@ -310,7 +329,7 @@ impl ContactTopology {
             // every vertex stays in its box, and for one membrane the closest rest vertices
             // bound the rest distance (hence the scaled reach) from above
             let (a, b) = vertices.split_at(split(kind));
-            let apart = union(a).distance(&union(b));
+            let apart = union(a).distance(&union(b)) - if ma == mb { 0.0 } else { cross_slack };
             if apart > barrier.reach() {
                 return None;
             }
@@ -647,7 +666,7 @@ mod tests {
             .map(key)
             .collect();
         let touching =
-            topo.candidates_touching(&boxes, rest, &renewed, |_| (0.0, Real::NEG_INFINITY));
+            topo.candidates_touching(&boxes, rest, &renewed, 0.0, |_| (0.0, Real::NEG_INFINITY));
         assert!(touching
             .iter()
             .all(|(p, _)| p.vertices.iter().any(|&v| renewed[v as usize])));

@@ -19,7 +19,8 @@
 //! mesh format (u8), certify (u8), strings (u64 length + UTF-8) for the scene's base
 //! directory, the pericloth version and git commit that wrote it; time (f64); vertex count,
 //! positions and velocities (3 × f64 each); descent α, Chebyshev ρ; self-contact flag (u8) and
-//! when set: query boxes (6 × f64 per vertex), their mean (3 × f64), pair count and per pair
+//! when set: query boxes (6 × f64 per vertex), the membrane count and per membrane the mean
+//! its boxes are relative to (3 × f64), the frame budget (f64), pair count and per pair
 //! kind (u8), 4 vertices (u32), thickness, support, separation, friction, weight (f64),
 //! clearance and drift at clearance per pair (f64), drift per vertex (f64), certified
 //! positions (3 × f64 per vertex), `G` and the drift since it (f64).
@@ -41,7 +42,7 @@ use std::path::{Path, PathBuf};
 /// File name of the checkpoint inside an output directory.
 pub const CHECKPOINT_FILE_NAME: &str = "checkpoint.bin";
 /// The checkpoint format this program writes and reads.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 const MAGIC: &[u8; 8] = b"PERICKPT";
 const HEADER_LEN: usize = 8 + 4 + 8;
 
@@ -162,7 +163,9 @@ pub fn encode(c: &Checkpoint) -> Vec<u8> {
                 p.vec3(b.min);
                 p.vec3(b.max);
             }
-            p.vec3(s.query_mean);
+            p.u64(s.query_mean.len() as u64);
+            p.vec3s(&s.query_mean);
+            p.f64(s.frame_budget);
             p.u64(s.pairs.len() as u64);
             for pair in &s.pairs {
                 p.u8(match pair.kind {
@@ -333,7 +336,9 @@ pub fn decode(bytes: &[u8]) -> std::result::Result<Checkpoint, String> {
                 let max = r.vec3("query boxes")?;
                 boxes.push(Aabb { min, max });
             }
-            let query_mean = r.vec3("query mean")?;
+            let frames = r.count(24, "query means")?;
+            let query_mean = r.vec3s(frames, "query means")?;
+            let frame_budget = r.f64("frame budget")?;
             let count = r.count(1 + 16 + 40, "contact pairs")?;
             let mut pairs = Vec::with_capacity(count);
             for _ in 0..count {
@@ -362,6 +367,7 @@ pub fn decode(bytes: &[u8]) -> std::result::Result<Checkpoint, String> {
             Some(SelfContactState {
                 boxes,
                 query_mean,
+                frame_budget,
                 clearance: r.f64s(count, "pair clearances")?,
                 drift_at_clearance: r.f64s(count, "pair drifts")?,
                 drift: r.f64s(n, "vertex drifts")?,
@@ -459,7 +465,8 @@ mod tests {
                             max: p + Vec3::ONE,
                         })
                         .collect(),
-                    query_mean: Vec3::new(1.0, 0.1, -0.3),
+                    query_mean: vec![Vec3::new(1.0, 0.1, -0.3), Vec3::new(0.0, 2.0, 0.5)],
+                    frame_budget: 0.01,
                     pairs: vec![ContactPair {
                         kind: PairKind::EdgeEdge,
                         vertices: [0, 1, 2, 0],
@@ -505,9 +512,14 @@ mod tests {
             b[i] ^= 0x5a;
             assert!(decode(&b).is_err(), "byte {i} altered");
         }
-        let mut v2 = bytes.clone();
-        v2[8] = 2;
-        assert!(decode(&v2).unwrap_err().contains("version 2"));
+        // another format version (version 1 had one query mean for all membranes)
+        for version in [1u8, 3] {
+            let mut other = bytes.clone();
+            other[8] = version;
+            assert!(decode(&other)
+                .unwrap_err()
+                .contains(&format!("version {version}")));
+        }
         assert!(decode(b"PERICKPT garbage garbage").is_err());
         let mut long = bytes.clone();
         long.push(0);

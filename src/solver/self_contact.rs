@@ -45,10 +45,15 @@ use super::StepTimings;
 pub struct SelfContact {
     params: ContactParams,
     topology: ContactTopology,
-    /// Per-vertex query boxes of the current candidate list, and the mean position they are
-    /// relative to (see [`SelfContact::query`]).
+    /// Per-vertex query boxes of the current candidate list, and per membrane the mean
+    /// position its boxes are relative to (see [`SelfContact::query`]).
     boxes: Vec<Aabb>,
-    query_mean: Vec3,
+    query_mean: Vec<Vec3>,
+    /// How far a membrane's mean motion since the query may stray from the average of all
+    /// membranes' before the list is renewed [m] (0 with one membrane).
+    frame_budget: Real,
+    /// First vertex of each membrane, and the vertex count.
+    membrane_offsets: Vec<u32>,
     /// Candidate pairs (valid while every vertex stays in its box).
     pairs: Vec<ContactPair>,
     /// The last certified configuration.
@@ -96,8 +101,10 @@ pub struct SelfContact {
 pub struct SelfContactState {
     /// Per-vertex query boxes of the candidate list.
     pub boxes: Vec<Aabb>,
-    /// The mean position the boxes are relative to.
-    pub query_mean: Vec3,
+    /// Per membrane, the mean position its boxes are relative to.
+    pub query_mean: Vec<Vec3>,
+    /// How far the membranes' frames may move apart ([`SelfContact`]).
+    pub frame_budget: Real,
     /// The candidate pairs.
     pub pairs: Vec<ContactPair>,
     /// The last certified configuration.
@@ -169,6 +176,15 @@ fn mean_position(x: &[Vec3]) -> Vec3 {
         .map(|c| c.iter().copied().sum())
         .collect();
     partial.iter().copied().sum::<Vec3>() / x.len() as Real
+}
+
+/// The largest distance of a membrane's frame shift from the mean of all of them.
+fn frame_spread(shifts: &[Vec3]) -> Real {
+    let mean = shifts.iter().copied().sum::<Vec3>() / shifts.len().max(1) as Real;
+    shifts
+        .iter()
+        .map(|&s| (s - mean).length())
+        .fold(0.0, Real::max)
 }
 
 /// Keeps the elements `i` of `v` with `kept[i]`, in order.
@@ -251,7 +267,9 @@ impl SelfContact {
                 };
                 n
             ],
-            query_mean: Vec3::ZERO,
+            query_mean: vec![Vec3::ZERO; model.membranes.len()],
+            frame_budget: 0.0,
+            membrane_offsets: model.membrane_offsets.clone(),
             pairs: Vec::new(),
             safe: vec![Vec3::ZERO; n],
             clearance: Vec::new(),
@@ -281,7 +299,8 @@ impl SelfContact {
     pub fn persistent_state(&self) -> SelfContactState {
         SelfContactState {
             boxes: self.boxes.clone(),
-            query_mean: self.query_mean,
+            query_mean: self.query_mean.clone(),
+            frame_budget: self.frame_budget,
             pairs: self.pairs.clone(),
             safe: self.safe.clone(),
             clearance: self.clearance.clone(),
@@ -307,6 +326,13 @@ impl SelfContact {
                 ));
             }
         }
+        if s.query_mean.len() != self.query_mean.len() {
+            return Err(format!(
+                "self-contact query means for {} membranes, the model has {}",
+                s.query_mean.len(),
+                self.query_mean.len()
+            ));
+        }
         if s.clearance.len() != s.pairs.len() || s.drift_at_clearance.len() != s.pairs.len() {
             return Err(format!(
                 "self-contact distance bounds for {} and {} pairs, the candidate list has {}",
@@ -328,6 +354,7 @@ impl SelfContact {
         }
         self.boxes = s.boxes;
         self.query_mean = s.query_mean;
+        self.frame_budget = s.frame_budget;
         self.pairs = s.pairs;
         self.safe = s.safe;
         self.clearance = s.clearance;
@@ -371,16 +398,40 @@ impl SelfContact {
         }
     }
 
-    /// Whether `x`, less its mean translation since the query, lies in the boxes.
+    /// Whether `x`, each membrane less its mean translation since the query, lies in the
+    /// boxes, with the membranes' translations within the frame budget of each other.
     fn boxes_hold(&self, x: &[Vec3]) -> bool {
-        let shift = mean_position(x) - self.query_mean;
-        self.topology.boxes_hold(&self.boxes, x, shift)
+        let shifts = self.frame_shifts(x, &self.query_mean);
+        if frame_spread(&shifts) > self.frame_budget {
+            return false;
+        }
+        let (boxes, offsets) = (&self.boxes, &self.membrane_offsets);
+        shifts.par_iter().enumerate().all(|(m, &shift)| {
+            let range = offsets[m] as usize..offsets[m + 1] as usize;
+            self.topology
+                .vertices_in(range)
+                .par_iter()
+                .all(|&v| boxes[v as usize].contains(x[v as usize] - shift))
+        })
     }
 
-    /// New boxes around `sets` grown by the margin, and their candidate pairs. The boxes live
-    /// in the frame of the query mean (that of `sets[0]` = `safe` at the last full query):
-    /// every set is moved by the difference of its mean first, so a common translation (a
-    /// falling cloth) never leaves them.
+    /// Per membrane, the mean of `x` less `origin`.
+    fn frame_shifts(&self, x: &[Vec3], origin: &[Vec3]) -> Vec<Vec3> {
+        let offsets = &self.membrane_offsets;
+        origin
+            .iter()
+            .enumerate()
+            .map(|(m, &o)| mean_position(&x[offsets[m] as usize..offsets[m + 1] as usize]) - o)
+            .collect()
+    }
+
+    /// New boxes around `sets` grown by the margin, and their candidate pairs. The boxes of a
+    /// membrane live in the frame of its query mean (that of `sets[0]` = `safe` at the last
+    /// full query): every set is moved by the difference of the membrane's mean first, so a
+    /// membrane's own translation (a falling cloth, a shell shot at a target) never leaves
+    /// them. Distances within a membrane do not change with it; between two membranes they
+    /// change by at most the difference of their translations, which the frame budget bounds
+    /// (`boxes_hold` renews the list beyond it) and the pairs of two membranes are kept with.
     ///
     /// Incremental: when only some vertices left their boxes (at most
     /// [`INCREMENTAL_FRACTION`] of them), only those get new boxes, the pairs touching them are
@@ -389,20 +440,28 @@ impl SelfContact {
     fn query(&mut self, model: &Model, sets: &[&[Vec3]]) {
         let clock = Instant::now();
         let n = self.boxes.len();
-        let means: Vec<Vec3> = sets.iter().map(|s| mean_position(s)).collect();
-        let shifts_from =
-            |origin: Vec3| -> Vec<Vec3> { means.iter().map(|&m| m - origin).collect() };
-        let mut shifts = shifts_from(self.query_mean);
+        let zero = vec![Vec3::ZERO; self.query_mean.len()];
+        // per set, per membrane: the mean
+        let means: Vec<Vec<Vec3>> = sets.iter().map(|s| self.frame_shifts(s, &zero)).collect();
+        let shifts_from = |origin: &[Vec3]| -> Vec<Vec<Vec3>> {
+            means
+                .iter()
+                .map(|m| m.iter().zip(origin).map(|(&a, &o)| a - o).collect())
+                .collect()
+        };
+        let mut shifts = shifts_from(&self.query_mean);
+        let membrane_of = &model.membrane_of;
         let mut renewed: Option<Vec<bool>> = None;
-        if !self.pairs.is_empty() {
+        let frames_hold = shifts.iter().all(|s| frame_spread(s) <= self.frame_budget);
+        if !self.pairs.is_empty() && frames_hold {
             let boxes = &self.boxes;
             let outside: Vec<bool> = (0..n)
                 .into_par_iter()
                 .map(|v| {
-                    let b = &boxes[v];
+                    let (b, m) = (&boxes[v], membrane_of[v] as usize);
                     sets.iter()
                         .zip(&shifts)
-                        .any(|(s, &shift)| !b.contains(s[v] - shift))
+                        .any(|(s, shift)| !b.contains(s[v] - shift[m]))
                 })
                 .collect();
             let count = outside.iter().filter(|&&o| o).count();
@@ -411,27 +470,41 @@ impl SelfContact {
             }
         }
         if renewed.is_none() {
-            self.query_mean = means[0];
-            shifts = shifts_from(self.query_mean);
+            self.query_mean = means[0].clone();
+            shifts = shifts_from(&self.query_mean);
+            // the membranes' frames may stray from each other by what the sets show, and by
+            // the smallest box margin on top
+            let spread = shifts.iter().map(|s| frame_spread(s)).fold(0.0, Real::max);
+            let margin = self.margin.iter().copied().fold(Real::INFINITY, Real::min);
+            self.frame_budget = if self.query_mean.len() > 1 {
+                spread + margin
+            } else {
+                0.0
+            };
         }
         let fresh = |v: usize| renewed.as_ref().is_none_or(|r| r[v]);
         self.boxes.par_iter_mut().enumerate().for_each(|(v, b)| {
             if !fresh(v) {
                 return;
             }
-            let mut min = sets[0][v] - shifts[0];
+            let m = membrane_of[v] as usize;
+            let mut min = sets[0][v] - shifts[0][m];
             let mut max = min;
             for (s, shift) in sets[1..].iter().zip(&shifts[1..]) {
-                min = min.min(s[v] - *shift);
-                max = max.max(s[v] - *shift);
+                min = min.min(s[v] - shift[m]);
+                max = max.max(s[v] - shift[m]);
             }
             *b = Aabb { min, max }.inflated(self.margin[v]);
         });
         // prune pairs that cannot come within reach while their vertices stay in their boxes:
-        // the distance changes by at most the largest move inside a box of either primitive
-        let (safe, boxes, slack, shift) = (sets[0], &self.boxes, self.slack, shifts[0]);
+        // the distance changes by at most the largest move inside a box of either primitive,
+        // and for two membranes by the change of their frames' difference (at most twice the
+        // budget from their difference at `safe`)
+        let (safe, boxes, slack, shift) = (sets[0], &self.boxes, self.slack, &shifts[0]);
+        let cross_slack = 2.0 * self.frame_budget;
         let largest_move = |v: u32| {
-            let (p, b) = (safe[v as usize] - shift, &boxes[v as usize]);
+            let m = membrane_of[v as usize] as usize;
+            let (p, b) = (safe[v as usize] - shift[m], &boxes[v as usize]);
             (p - b.min).max(b.max - p).length()
         };
         let keep = |p: &ContactPair| {
@@ -444,12 +517,22 @@ impl SelfContact {
             let reach_a = a.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
             let reach_b = b.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
             let d = p.distance(safe);
-            (d, d - reach_a - reach_b - slack)
+            let (ma, mb) = (membrane_of[a[0] as usize], membrane_of[b[0] as usize]);
+            let frames = if ma == mb {
+                0.0
+            } else {
+                cross_slack + (shift[ma as usize] - shift[mb as usize]).length()
+            };
+            (d, d - reach_a - reach_b - slack - frames)
         };
         let rest = &model.rest_positions;
         let mut pairs = match &renewed {
-            None => self.topology.candidates_where(boxes, rest, keep),
-            Some(r) => self.topology.candidates_touching(boxes, rest, r, keep),
+            None => self
+                .topology
+                .candidates_where(boxes, rest, cross_slack, keep),
+            Some(r) => self
+                .topology
+                .candidates_touching(boxes, rest, r, cross_slack, keep),
         };
         // Eq. 47's weight per pair (ContactParams::stiffness)
         let scale = self.params.stiffness * self.time_step.powi(2) * STANDARD_GRAVITY;
