@@ -32,7 +32,13 @@ pub struct Bvh {
     nodes: Vec<Node>,
     /// Primitive ids in leaf order.
     order: Vec<u32>,
+    /// Per node: the box of its primitives at rest and their group (a membrane), or
+    /// [`MIXED`] (see [`Bvh::set_rest`]; empty until set).
+    rest: Vec<(Aabb, u32)>,
 }
+
+/// The group of a node whose primitives belong to more than one group.
+pub const MIXED: u32 = u32::MAX;
 
 const EMPTY: Aabb = Aabb {
     min: Vec3::splat(Real::INFINITY),
@@ -46,6 +52,7 @@ impl Bvh {
         let mut bvh = Bvh {
             nodes: Vec::with_capacity(2 * centroids.len() / LEAF_SIZE + 1),
             order: (0..centroids.len() as u32).collect(),
+            rest: Vec::new(),
         };
         if !centroids.is_empty() {
             bvh.split(centroids, 0, centroids.len());
@@ -109,6 +116,65 @@ impl Bvh {
         }
     }
 
+    /// Stores per node the box of its primitives' rest boxes and their common group (or
+    /// [`MIXED`]), for [`Bvh::query_pruned`]. The tree's shape does not change.
+    pub fn set_rest(&mut self, rest: &[Aabb], group: &[u32]) {
+        self.rest = vec![(EMPTY, MIXED); self.nodes.len()];
+        for k in (0..self.nodes.len()).rev() {
+            let node = self.nodes[k];
+            self.rest[k] = if node.count > 0 {
+                let leaf = &self.order[node.first as usize..(node.first + node.count) as usize];
+                let g = group[leaf[0] as usize];
+                let same = leaf.iter().all(|&p| group[p as usize] == g);
+                let b = leaf.iter().fold(EMPTY, |b, &p| b.union(rest[p as usize]));
+                (b, if same { g } else { MIXED })
+            } else {
+                let (l, r) = (
+                    self.rest[node.first as usize],
+                    self.rest[node.right as usize],
+                );
+                (l.0.union(r.0), if l.1 == r.1 { l.1 } else { MIXED })
+            };
+        }
+    }
+
+    /// [`Bvh::query`], skipping every subtree for which `prune(current bounds, rest bounds,
+    /// group)` holds (requires [`Bvh::set_rest`]; without it nothing is pruned).
+    pub fn query_pruned(
+        &self,
+        query: &Aabb,
+        boxes: &[Aabb],
+        prune: impl Fn(&Aabb, &Aabb, u32) -> bool,
+        mut visit: impl FnMut(u32),
+    ) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let mut stack: Vec<u32> = Vec::with_capacity(64);
+        stack.push(0);
+        while let Some(k) = stack.pop() {
+            let node = &self.nodes[k as usize];
+            if !node.bounds.overlaps(query) {
+                continue;
+            }
+            if let Some((rest, group)) = self.rest.get(k as usize) {
+                if prune(&node.bounds, rest, *group) {
+                    continue;
+                }
+            }
+            if node.count > 0 {
+                for &p in &self.order[node.first as usize..(node.first + node.count) as usize] {
+                    if boxes[p as usize].overlaps(query) {
+                        visit(p);
+                    }
+                }
+            } else {
+                stack.push(node.right);
+                stack.push(node.first);
+            }
+        }
+    }
+
     /// Calls `visit(p)` for every primitive whose (refitted) box overlaps `query`.
     pub fn query(&self, query: &Aabb, boxes: &[Aabb], mut visit: impl FnMut(u32)) {
         if self.nodes.is_empty() {
@@ -165,5 +231,32 @@ mod tests {
                 .collect();
             assert_eq!(found, expected);
         }
+    }
+
+    #[test]
+    fn pruned_queries_skip_exactly_the_pruned_groups() {
+        let mut rng = Rng(5);
+        let centroids: Vec<Vec3> = (0..300).map(|_| 2.0 * rng.vec()).collect();
+        let mut bvh = Bvh::build(&centroids);
+        let boxes: Vec<Aabb> = centroids
+            .iter()
+            .map(|&c| Aabb::of_points(&[c, c + 0.1 * rng.vec()]))
+            .collect();
+        bvh.refit(&boxes);
+        // two groups split by a plane: most nodes are single-group
+        let group: Vec<u32> = centroids.iter().map(|c| (c.x > 0.0) as u32).collect();
+        bvh.set_rest(&boxes, &group);
+        let q = Aabb::of_points(&[Vec3::splat(-1.0), Vec3::splat(1.0)]);
+        let mut all = Vec::new();
+        bvh.query(&q, &boxes, |p| all.push(p));
+        let mut unpruned = Vec::new();
+        bvh.query_pruned(&q, &boxes, |_, _, _| false, |p| unpruned.push(p));
+        assert_eq!(all, unpruned);
+        // pruning group 1 keeps every group-0 primitive (and only mixed leaves' group-1 ones)
+        let mut pruned = Vec::new();
+        bvh.query_pruned(&q, &boxes, |_, _, g| g == 1, |p| pruned.push(p));
+        let zeros = |v: &[u32]| v.iter().filter(|&&p| group[p as usize] == 0).count();
+        assert_eq!(zeros(&pruned), zeros(&all));
+        assert!(pruned.len() - zeros(&pruned) < (all.len() - zeros(&all)) / 4);
     }
 }

@@ -75,6 +75,15 @@ impl Aabb {
         gap.length()
     }
 
+    /// The largest distance between a point of one box and a point of the other.
+    #[inline]
+    pub fn farthest(&self, other: &Self) -> Real {
+        (self.max - other.min)
+            .abs()
+            .max((other.max - self.min).abs())
+            .length()
+    }
+
     /// The largest side length.
     pub fn extent(&self) -> Real {
         (self.max - self.min).max_element()

@@ -181,6 +181,30 @@ impl ContactTopology {
             .iter()
             .map(|&v| model.rest_positions[v as usize])
             .collect();
+        // rest boxes and membranes per tree node: the pruning of rest neighbours (candidates_in)
+        let rest_box = |vs: &[u32]| {
+            let pts: Vec<Vec3> = vs
+                .iter()
+                .map(|&v| model.rest_positions[v as usize])
+                .collect();
+            Aabb::of_points(&pts)
+        };
+        let mut triangle_tree = Bvh::build(&centroids(&model.rest_positions, &triangles));
+        triangle_tree.set_rest(
+            &triangles.iter().map(|t| rest_box(t)).collect::<Vec<_>>(),
+            &triangles
+                .iter()
+                .map(|t| model.membrane_of[t[0] as usize])
+                .collect::<Vec<_>>(),
+        );
+        let mut edge_tree = Bvh::build(&centroids(&model.rest_positions, &edges));
+        edge_tree.set_rest(
+            &edges.iter().map(|e| rest_box(e)).collect::<Vec<_>>(),
+            &edges
+                .iter()
+                .map(|e| model.membrane_of[e[0] as usize])
+                .collect::<Vec<_>>(),
+        );
         ContactTopology {
             vertices,
             membrane_friction: model.membranes.iter().map(|m| m.friction).collect(),
@@ -189,8 +213,8 @@ impl ContactTopology {
             support_factor,
             separation,
             max_reach: max_thickness * (1.0 + support_factor),
-            triangle_tree: Bvh::build(&centroids(&model.rest_positions, &triangles)),
-            edge_tree: Bvh::build(&centroids(&model.rest_positions, &edges)),
+            triangle_tree,
+            edge_tree,
             vertex_tree: Bvh::build(&vertex_points),
             triangles,
             edges,
@@ -293,11 +317,7 @@ impl ContactTopology {
                 .fold(boxes[vs[0] as usize], |b, &v| b.union(boxes[v as usize]))
         };
         let tri_boxes: Vec<Aabb> = self.triangles.par_iter().map(|t| union(t)).collect();
-        let edge_boxes: Vec<Aabb> = self
-            .edges
-            .par_iter()
-            .map(|e| union(e).inflated(0.5 * r))
-            .collect();
+        let edge_boxes: Vec<Aabb> = self.edges.par_iter().map(|e| union(e)).collect();
         self.triangle_tree.refit(&tri_boxes);
         self.edge_tree.refit(&edge_boxes);
         // the vertex tree serves only the incremental query
@@ -392,6 +412,15 @@ impl ContactTopology {
             make(PairKind::EdgeEdge, [a[0], a[1], b[0], b[1]])
         };
         let (triangle_tree, edge_tree) = (&self.triangle_tree, &self.edge_tree);
+        // a subtree of the querying primitive's own membrane whose boxes stay farther away
+        // than half the largest rest distance to it holds only pairs whose (scaled) reach is
+        // below their distance: `make` would drop each of them, so the subtree is skipped —
+        // the traversal visits the rest neighbourhood of a few edges, not all within the reach
+        let rest_neighbours = |own: u32, now: Aabb, at_rest: Aabb| {
+            move |bounds: &Aabb, rest_bounds: &Aabb, group: u32| {
+                group == own && now.distance(bounds) > 0.5 * at_rest.farthest(rest_bounds)
+            }
+        };
         // vertex–triangle: each (renewed) vertex's box grown by the reach against the
         // triangle tree
         let mut pairs: Vec<(ContactPair, Real)> = vertices
@@ -400,8 +429,11 @@ impl ContactTopology {
             .filter(|(_, &v)| is_renewed(v))
             .flat_map_iter(|(k, &v)| {
                 let query = boxes[v as usize].inflated(r);
+                let p = rest[v as usize];
+                let prune =
+                    rest_neighbours(membrane(v), boxes[v as usize], Aabb { min: p, max: p });
                 let mut found = Vec::new();
-                triangle_tree.query(&query, &tri_boxes, |t| {
+                triangle_tree.query_pruned(&query, &tri_boxes, prune, |t| {
                     found.extend(vertex_triangle(k as u32, t));
                 });
                 found
@@ -432,8 +464,12 @@ impl ContactTopology {
             .into_par_iter()
             .filter(|&i| touches(&edges[i as usize][..]))
             .flat_map_iter(|i| {
+                let e = edges[i as usize];
+                let at_rest = Aabb::of_points(&[rest[e[0] as usize], rest[e[1] as usize]]);
+                let prune = rest_neighbours(membrane(e[0]), edge_boxes[i as usize], at_rest);
+                let query = edge_boxes[i as usize].inflated(r);
                 let mut found = Vec::new();
-                edge_tree.query(&edge_boxes[i as usize], &edge_boxes, |j| {
+                edge_tree.query_pruned(&query, &edge_boxes, prune, |j| {
                     if j > i {
                         found.extend(edge_edge(i, j));
                     } else if j < i && !touches(&edges[j as usize][..]) {
