@@ -176,28 +176,8 @@ impl Bvh {
     }
 
     /// Calls `visit(p)` for every primitive whose (refitted) box overlaps `query`.
-    pub fn query(&self, query: &Aabb, boxes: &[Aabb], mut visit: impl FnMut(u32)) {
-        if self.nodes.is_empty() {
-            return;
-        }
-        let mut stack: Vec<u32> = Vec::with_capacity(64);
-        stack.push(0);
-        while let Some(k) = stack.pop() {
-            let node = &self.nodes[k as usize];
-            if !node.bounds.overlaps(query) {
-                continue;
-            }
-            if node.count > 0 {
-                for &p in &self.order[node.first as usize..(node.first + node.count) as usize] {
-                    if boxes[p as usize].overlaps(query) {
-                        visit(p);
-                    }
-                }
-            } else {
-                stack.push(node.right);
-                stack.push(node.first);
-            }
-        }
+    pub fn query(&self, query: &Aabb, boxes: &[Aabb], visit: impl FnMut(u32)) {
+        self.query_pruned(query, boxes, |_, _, _| false, visit);
     }
 }
 

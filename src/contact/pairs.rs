@@ -182,29 +182,20 @@ impl ContactTopology {
             .map(|&v| model.rest_positions[v as usize])
             .collect();
         // rest boxes and membranes per tree node: the pruning of rest neighbours (candidates_in)
-        let rest_box = |vs: &[u32]| {
-            let pts: Vec<Vec3> = vs
+        fn tree<const N: usize>(model: &Model, prims: &[[u32; N]]) -> Bvh {
+            let mut tree = Bvh::build(&centroids(&model.rest_positions, prims));
+            let rest: Vec<Aabb> = prims
                 .iter()
-                .map(|&v| model.rest_positions[v as usize])
+                .map(|p| Aabb::of_points(&p.map(|v| model.rest_positions[v as usize])))
                 .collect();
-            Aabb::of_points(&pts)
-        };
-        let mut triangle_tree = Bvh::build(&centroids(&model.rest_positions, &triangles));
-        triangle_tree.set_rest(
-            &triangles.iter().map(|t| rest_box(t)).collect::<Vec<_>>(),
-            &triangles
+            let group: Vec<u32> = prims
                 .iter()
-                .map(|t| model.membrane_of[t[0] as usize])
-                .collect::<Vec<_>>(),
-        );
-        let mut edge_tree = Bvh::build(&centroids(&model.rest_positions, &edges));
-        edge_tree.set_rest(
-            &edges.iter().map(|e| rest_box(e)).collect::<Vec<_>>(),
-            &edges
-                .iter()
-                .map(|e| model.membrane_of[e[0] as usize])
-                .collect::<Vec<_>>(),
-        );
+                .map(|p| model.membrane_of[p[0] as usize])
+                .collect();
+            tree.set_rest(&rest, &group);
+            tree
+        }
+        let (triangle_tree, edge_tree) = (tree(model, &triangles), tree(model, &edges));
         ContactTopology {
             vertices,
             membrane_friction: model.membranes.iter().map(|m| m.friction).collect(),
