@@ -35,6 +35,17 @@ pub enum PairKind {
     EdgeEdge,
 }
 
+impl PairKind {
+    /// How many of the pair's four vertices belong to its first primitive.
+    #[inline]
+    pub fn first_len(self) -> usize {
+        match self {
+            PairKind::VertexTriangle => 1,
+            PairKind::EdgeEdge => 2,
+        }
+    }
+}
+
 /// One candidate pair with its barrier constants.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ContactPair {
@@ -129,10 +140,8 @@ impl ContactPair {
     #[inline]
     pub fn boxes(&self, x: &[Vec3]) -> (Aabb, Aabb) {
         let p = self.gather(x);
-        match self.kind {
-            PairKind::VertexTriangle => (Aabb::of_points(&p[..1]), Aabb::of_points(&p[1..])),
-            PairKind::EdgeEdge => (Aabb::of_points(&p[..2]), Aabb::of_points(&p[2..])),
-        }
+        let (a, b) = p.split_at(self.kind.first_len());
+        (Aabb::of_points(a), Aabb::of_points(b))
     }
 }
 
@@ -222,24 +231,16 @@ impl ContactTopology {
         }
     }
 
-    /// The contact vertices with ids in `range` (a membrane's), as a slice of
-    /// [`ContactTopology::vertices`].
-    pub fn vertices_in(&self, range: std::ops::Range<usize>) -> &[u32] {
-        let lo = self
-            .vertices
-            .partition_point(|&v| (v as usize) < range.start);
-        let hi = self.vertices.partition_point(|&v| (v as usize) < range.end);
-        &self.vertices[lo..hi]
-    }
-
     /// Whether every vertex position of `x` lies in its query box.
     ///
-    /// `shift` is subtracted from every position first (the boxes may follow a common
-    /// translation: it changes no distance).
-    pub fn boxes_hold(&self, boxes: &[Aabb], x: &[Vec3], shift: Vec3) -> bool {
-        self.vertices
-            .par_iter()
-            .all(|&v| boxes[v as usize].contains(x[v as usize] - shift))
+    /// `shifts[m]` is subtracted from the positions of membrane `m` first (the boxes may
+    /// follow each membrane's translation: it changes no distance within it).
+    pub fn boxes_hold(&self, boxes: &[Aabb], x: &[Vec3], shifts: &[Vec3]) -> bool {
+        let membrane_of = &self.membrane_of;
+        self.vertices.par_iter().all(|&v| {
+            let v = v as usize;
+            boxes[v].contains(x[v] - shifts[membrane_of[v] as usize])
+        })
     }
 
     /// The candidate pairs for the per-vertex boxes `boxes` (indexed by vertex id; see the
@@ -326,25 +327,23 @@ impl ContactTopology {
         let is_renewed = |v: u32| renewed.is_none_or(|d| d[v as usize]);
         let touches = |vs: &[u32]| vs.iter().any(|&v| is_renewed(v));
         let membrane = |v: u32| self.membrane_of[v as usize];
-        let split = |kind: PairKind| {
-            if kind == PairKind::VertexTriangle {
-                1
-            } else {
-                2
-            }
-        };
-        let make = |kind: PairKind, vertices: [u32; 4]| -> Option<(ContactPair, Real)> {
+        // `box_a`, `box_b`: the unions of the two primitives' vertex boxes
+        let make = |kind: PairKind,
+                    vertices: [u32; 4],
+                    box_a: &Aabb,
+                    box_b: &Aabb|
+         -> Option<(ContactPair, Real)> {
             let (ma, mb) = (membrane(vertices[0]), membrane(vertices[3]));
             let mut barrier = self.barrier(ma, mb);
             // cheap tests first: the primitives' boxes bound their distance from below while
             // every vertex stays in its box, and for one membrane the closest rest vertices
             // bound the rest distance (hence the scaled reach) from above
-            let (a, b) = vertices.split_at(split(kind));
-            let apart = union(a).distance(&union(b)) - if ma == mb { 0.0 } else { cross_slack };
+            let apart = box_a.distance(box_b) - if ma == mb { 0.0 } else { cross_slack };
             if apart > barrier.reach() {
                 return None;
             }
             if ma == mb {
+                let (a, b) = vertices.split_at(kind.first_len());
                 let nearest = a
                     .iter()
                     .flat_map(|&p| {
@@ -389,18 +388,21 @@ impl ContactTopology {
         // mesh are many times the candidates and are never stored
         let (vertices, triangles, edges) = (&self.vertices, &self.triangles, &self.edges);
         let vertex_triangle = |k: u32, t: u32| {
-            let (v, t) = (vertices[k as usize], triangles[t as usize]);
-            if t.contains(&v) {
+            let (v, tri) = (vertices[k as usize], triangles[t as usize]);
+            if tri.contains(&v) {
                 return None;
             }
-            make(PairKind::VertexTriangle, [v, t[0], t[1], t[2]])
+            let vertices = [v, tri[0], tri[1], tri[2]];
+            let (box_a, box_b) = (&boxes[v as usize], &tri_boxes[t as usize]);
+            make(PairKind::VertexTriangle, vertices, box_a, box_b)
         };
         let edge_edge = |i: u32, j: u32| {
             let (a, b) = (edges[i as usize], edges[j as usize]);
             if a.iter().any(|v| b.contains(v)) {
                 return None;
             }
-            make(PairKind::EdgeEdge, [a[0], a[1], b[0], b[1]])
+            let (box_a, box_b) = (&edge_boxes[i as usize], &edge_boxes[j as usize]);
+            make(PairKind::EdgeEdge, [a[0], a[1], b[0], b[1]], box_a, box_b)
         };
         let (triangle_tree, edge_tree) = (&self.triangle_tree, &self.edge_tree);
         // a subtree of the querying primitive's own membrane whose boxes stay farther away
@@ -661,11 +663,11 @@ mod tests {
             .map(|&p| Aabb::of_points(&[p]).inflated(1e-3))
             .collect();
         let mut x = model.rest_positions.clone();
-        assert!(topo.boxes_hold(&boxes, &x, Vec3::ZERO));
+        assert!(topo.boxes_hold(&boxes, &x, &[Vec3::ZERO; 2]));
         x[7].y += 0.9e-3;
-        assert!(topo.boxes_hold(&boxes, &x, Vec3::ZERO));
+        assert!(topo.boxes_hold(&boxes, &x, &[Vec3::ZERO; 2]));
         x[7].y += 0.2e-3;
-        assert!(!topo.boxes_hold(&boxes, &x, Vec3::ZERO));
+        assert!(!topo.boxes_hold(&boxes, &x, &[Vec3::ZERO; 2]));
     }
 
     #[test]

@@ -27,7 +27,7 @@ use crate::contact::barrier::log_barrier_derivative;
 use crate::contact::clamp::{clamp_to_time_of_impact, ClampOutcome};
 use crate::contact::grid::Aabb;
 use crate::contact::local_step::{barrier_descent, DescentScratch};
-use crate::contact::pairs::{ContactPair, ContactTopology, PairGeometry, PairKind};
+use crate::contact::pairs::{ContactPair, ContactTopology, PairGeometry};
 use crate::contact::ContactParams;
 use crate::math::{Real, Vec3};
 use crate::model::Model;
@@ -405,14 +405,7 @@ impl SelfContact {
         if frame_spread(&shifts) > self.frame_budget {
             return false;
         }
-        let (boxes, offsets) = (&self.boxes, &self.membrane_offsets);
-        shifts.par_iter().enumerate().all(|(m, &shift)| {
-            let range = offsets[m] as usize..offsets[m + 1] as usize;
-            self.topology
-                .vertices_in(range)
-                .par_iter()
-                .all(|&v| boxes[v as usize].contains(x[v as usize] - shift))
-        })
+        self.topology.boxes_hold(&self.boxes, x, &shifts)
     }
 
     /// Per membrane, the mean of `x` less `origin`.
@@ -508,12 +501,7 @@ impl SelfContact {
             (p - b.min).max(b.max - p).length()
         };
         let keep = |p: &ContactPair| {
-            let split = if p.kind == PairKind::VertexTriangle {
-                1
-            } else {
-                2
-            };
-            let (a, b) = p.vertices.split_at(split);
+            let (a, b) = p.vertices.split_at(p.kind.first_len());
             let reach_a = a.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
             let reach_b = b.iter().map(|&v| largest_move(v)).fold(0.0, Real::max);
             let d = p.distance(safe);
