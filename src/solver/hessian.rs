@@ -174,50 +174,109 @@ pub fn product_terms(
     v: &[Vec3],
     i: usize,
 ) -> ProductTerms {
-    let (yi, vi) = (y[i], v[i]);
+    product_terms_with(model, y, hessian, neighbors, |k| v[k], i)
+}
+
+/// [`product_terms`] with the displacement read through `v(k)`.
+#[inline(always)]
+pub fn product_terms_with(
+    model: &Model,
+    y: &[Vec3],
+    hessian: &[VertexHessian],
+    neighbors: &[NeighborTerms],
+    v: impl Fn(usize) -> Vec3,
+    i: usize,
+) -> ProductTerms {
+    let inputs = product_inputs(model, y, &hessian[i], v, i);
+    product_response(model, &hessian[i], &neighbors[i], &inputs, i)
+}
+
+/// What vertex i's linearised terms read of a displacement `v`: `dM_i` of the bonds (the normal's
+/// part is added from `dN`), `Σ_j ω_ij (v_j − v_i)`, `T` (module docs; bending only) and `dN_i`.
+#[derive(Clone, Copy, Debug)]
+pub struct ProductInputs {
+    /// `Σ_j ω (v_j − v_i) ξ_ijᵀ`.
+    pub dm_bonds: Mat3,
+    /// `Σ_j ω (v_j − v_i)`.
+    pub dv_sum: Vec3,
+    /// `T = Σ_j ω (v_j − v_i) e_ijᵀ` (zero without bending).
+    pub t_bonds: Mat3,
+    /// `dN_i = Σ_fans (v_a − v_i) × (y_b − y_i) + (y_a − y_i) × (v_b − v_i)`.
+    pub dn_sum: Vec3,
+}
+
+impl ProductInputs {
+    /// No displacement (glam's `Mat3::default()` is the identity, hence no `Default`).
+    pub const ZERO: ProductInputs = ProductInputs {
+        dm_bonds: Mat3::ZERO,
+        dv_sum: Vec3::ZERO,
+        t_bonds: Mat3::ZERO,
+        dn_sum: Vec3::ZERO,
+    };
+}
+
+/// [`ProductInputs`] of vertex i for displacement `v(k)`.
+#[inline(always)]
+pub fn product_inputs(
+    model: &Model,
+    y: &[Vec3],
+    h: &VertexHessian,
+    v: impl Fn(usize) -> Vec3,
+    i: usize,
+) -> ProductInputs {
+    let (yi, vi) = (y[i], v(i));
     let bonds = model.bonds(i);
-    let h = &hessian[i];
     let bending = h.inverse_deformation != Mat3::ZERO;
-    let mut dm = Mat3::ZERO;
-    let mut dv_sum = Vec3::ZERO;
-    // T = Σ ω (v_j − v_i) eᵀ (module docs; bending only)
-    let mut t_bonds = Mat3::ZERO;
+    let mut inputs = ProductInputs::ZERO;
     for ((&j, &xi), &w) in model.bond_neighbor[bonds.clone()]
         .iter()
         .zip(&model.bond_rest[bonds.clone()])
         .zip(&model.bond_weight[bonds])
     {
-        let dv = (v[j as usize] - vi) * w;
-        dm += outer(dv, xi);
-        dv_sum += dv;
+        let dv = (v(j as usize) - vi) * w;
+        inputs.dm_bonds += outer(dv, xi);
+        inputs.dv_sum += dv;
         if bending {
-            t_bonds += outer(dv, y[j as usize] - yi);
+            inputs.t_bonds += outer(dv, y[j as usize] - yi);
         }
     }
+    for &[a, b] in &model.fan_pairs[model.fans(i)] {
+        let (a, b) = (a as usize, b as usize);
+        inputs.dn_sum += (v(a) - vi).cross(y[b] - yi) + (y[a] - yi).cross(v(b) - vi);
+    }
+    inputs
+}
+
+/// Vertex i's linearised terms from its [`ProductInputs`] (module docs).
+#[inline(always)]
+pub fn product_response(
+    model: &Model,
+    h: &VertexHessian,
+    neighbor: &NeighborTerms,
+    inputs: &ProductInputs,
+    i: usize,
+) -> ProductTerms {
+    let bending = h.inverse_deformation != Mat3::ZERO;
+    let mut dm = inputs.dm_bonds;
     let has_normal = h.inv_normal_length > 0.0;
     let rest_normal = model.rest_normals[i];
     let w_perp = model.normal_weight[i];
-    let mut dn_sum = Vec3::ZERO;
-    for &[a, b] in &model.fan_pairs[model.fans(i)] {
-        let (a, b) = (a as usize, b as usize);
-        dn_sum += (v[a] - vi).cross(y[b] - yi) + (y[a] - yi).cross(v[b] - vi);
-    }
     if has_normal {
-        let n = h.normal;
+        let (n, dn_sum) = (h.normal, inputs.dn_sum);
         let dn = (dn_sum - n * n.dot(dn_sum)) * h.inv_normal_length;
         dm += outer(dn, rest_normal * w_perp);
     }
     let kinv = model.inverse_shape_tensor[i];
     let df = dm * kinv;
     let mut dp = h.apply(&df);
-    let c = neighbors[i].residual_block;
+    let c = neighbor.residual_block;
     let mut residual_matrix = Mat3::ZERO;
     let mut direct_self = Vec3::ZERO;
     if bending {
         // δP_b and the direct terms through F (module docs), with D F⁻¹ = C of pass A
         let (finv, c) = (h.inverse_deformation, c.to_mat3());
         let q = c * df * finv;
-        dp += (q * h.bond_moment.to_mat3() - c * t_bonds) * finv.transpose();
+        dp += (q * h.bond_moment.to_mat3() - c * inputs.t_bonds) * finv.transpose();
         residual_matrix = -q;
         direct_self = q * h.bond_sum;
     }
@@ -228,7 +287,7 @@ pub fn product_terms(
     } else {
         Vec3::ZERO
     };
-    let self_gradient = -(dg * model.bond_sum[i]) - c * dv_sum
+    let self_gradient = -(dg * model.bond_sum[i]) - c * inputs.dv_sum
         + direct_self
         + h.fan_difference.cross(normal_gradient);
     ProductTerms {
@@ -267,14 +326,14 @@ pub fn product_gather(
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::bench::hanging_cloth_model;
     use crate::solver::kernels::newton_terms;
     use crate::solver::{elastic_gradient, vertex_terms_at};
 
     /// The Hessian product `∇²E v` of the module docs at `y`.
-    pub(super) fn product(model: &Model, y: &[Vec3], v: &[Vec3]) -> Vec<Vec3> {
+    pub(crate) fn product(model: &Model, y: &[Vec3], v: &[Vec3]) -> Vec<Vec3> {
         let n = y.len();
         let mut hessian = vec![VertexHessian::default(); n];
         let terms: Vec<NeighborTerms> = (0..n)
@@ -293,7 +352,7 @@ mod tests {
     }
 
     /// Deterministic pseudo-random displacements in [−1, 1]³.
-    pub(super) fn displacement(n: usize, seed: u64) -> Vec<Vec3> {
+    pub(crate) fn displacement(n: usize, seed: u64) -> Vec<Vec3> {
         let mut s = seed
             .wrapping_mul(6364136223846793005)
             .wrapping_add(1442695040888963407);
@@ -307,7 +366,7 @@ mod tests {
     }
 
     /// A 7 × 7 cloth, with or without bending and hourglass control, turned and moved rigidly.
-    fn rigidly_moved_rest(bending: bool) -> (Model, Vec<Vec3>) {
+    pub(crate) fn rigidly_moved_rest(bending: bool) -> (Model, Vec<Vec3>) {
         let (mut model, _) = hanging_cloth_model(7, 500.0, 1.0, 0.2);
         if bending {
             // β of the same order as the hourglass coefficient γ of the model

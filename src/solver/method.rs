@@ -60,6 +60,27 @@ pub enum SolverMethod {
     Newton,
 }
 
+/// The preconditioner of `newton-pcg`'s CG (`solver.preconditioner`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Preconditioner {
+    /// The paper's 3×3 blocks `D_i` (Eq. 43), inverted: one multiply per vertex.
+    BlockJacobi,
+    /// One V-cycle of aggregation multigrid on the assembled system (`solver::multigrid`).
+    #[default]
+    Multigrid,
+}
+
+impl Preconditioner {
+    /// The name used in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Preconditioner::BlockJacobi => "block-jacobi",
+            Preconditioner::Multigrid => "multigrid",
+        }
+    }
+}
+
 impl SolverMethod {
     /// Every method, in the order the reports list them.
     pub const ALL: [SolverMethod; 7] = [

@@ -23,12 +23,14 @@
 //! updates, ½ for the alternating (checkerboard) mode that makes plain Jacobi overshoot (Fig. 4),
 //! and costs one more 1-ring gather, no global reduction.
 
+pub mod assembly;
 pub mod convergence;
 pub mod fixed_point;
 pub mod hessian;
 pub mod kernels;
 mod local;
 pub mod method;
+pub mod multigrid;
 mod newton;
 mod obstacle_barrier;
 mod persistent;
@@ -41,8 +43,8 @@ use crate::error::{Error, Result};
 use crate::math::{Mat3, Real, Sym3, Vec3};
 use crate::model::{Model, State};
 use kernels::{NeighborTerms, VertexTerms};
-pub use method::SolverMethod;
 use method::{copy_into, Acceleration, CHECK_INTERVAL};
+pub use method::{Preconditioner, SolverMethod};
 pub use persistent::PersistentState;
 use rayon::prelude::*;
 use self_contact::SelfContact;
@@ -77,6 +79,8 @@ pub struct SolverParams {
     pub chebyshev_delay: usize,
     /// Anderson: the number of past differences kept (m).
     pub anderson_window: usize,
+    /// `newton-pcg`: the preconditioner of its CG.
+    pub preconditioner: Preconditioner,
     /// Descent: the initial step length α of Wang & Yang's method.
     pub descent_step: Real,
 }
@@ -95,6 +99,7 @@ impl Default for SolverParams {
             chebyshev_rho: 0.95,
             chebyshev_delay: 10,
             anderson_window: 5,
+            preconditioner: Preconditioner::default(),
             descent_step: 1.0,
         }
     }

@@ -17,10 +17,12 @@
 //! - Stops (in `Solver::step`) when the force residual of [`super::residual`] is below
 //!   `solver.force_tolerance`; this iteration measures it first and returns without moving.
 
+use super::assembly::Assembly;
 use super::hessian::{product_gather, product_terms, ProductTerms};
 use super::kernels::{self, NeighborTerms, VertexHessian};
 use super::local::ObstacleContact;
-use super::method::dot;
+use super::method::{dot, Preconditioner};
+use super::multigrid::{Graph, Multigrid};
 use super::obstacle_barrier::{self, Lag, ObstacleTerm};
 use super::residual::relative_residual;
 use super::self_contact::{ContactBarrier, PairFriction};
@@ -74,6 +76,12 @@ pub struct NewtonScratch {
     pub(super) friction: PairFriction,
     contact_force: Vec<Vec3>,
     contact_block: Vec<Sym3>,
+    /// `solver.preconditioner = "multigrid"`: the assembled system (also CG's product) and its
+    /// hierarchy (built on first use).
+    assembly: Option<Assembly>,
+    multigrid: Option<Multigrid>,
+    /// Whether `assembly` holds this iteration's system (else CG's product is matrix-free).
+    assembled_current: bool,
 }
 
 impl NewtonScratch {
@@ -107,6 +115,9 @@ impl NewtonScratch {
             friction: PairFriction::default(),
             contact_force: vec![Vec3::ZERO; n],
             contact_block: vec![Sym3::ZERO; n],
+            assembly: None,
+            multigrid: None,
+            assembled_current: false,
         };
     }
 
@@ -279,6 +290,29 @@ impl Solver {
         }
 
         // PCG on (M + h² H) x = r
+        // multigrid: the system assembled and the hierarchy set up at the step's first
+        // iteration only; later iterations keep that preconditioner (as many CG iterations on
+        // cloth-over-ball as a fresh one, at a quarter of the assembly cost) and run CG on the
+        // matrix-free product
+        s.assembled_current = false;
+        let first_iteration = s.initial_norm == 0.0 || s.multigrid.is_none();
+        if self.params.preconditioner == Preconditioner::Multigrid && first_iteration {
+            s.assembled_current = true;
+            let assembly = s.assembly.get_or_insert_with(|| Assembly::new(model));
+            let obstacle = &s.obstacle;
+            let (y, hessian) = (&self.iterate, &s.hessian);
+            assembly.assemble(model, y, hessian, &self.neighbor_terms, h2, |j| {
+                obstacle[j].hessian * h2
+            });
+            let multigrid = s.multigrid.get_or_insert_with(|| {
+                let graph = Graph {
+                    offsets: model.bond_offsets.iter().map(|&o| o as usize).collect(),
+                    neighbors: model.bond_neighbor.clone(),
+                };
+                Multigrid::new(&assembly.matrix, &graph, &model.kinematic)
+            });
+            multigrid.setup(&assembly.matrix, &s.contact_block);
+        }
         let r_norm = dot(&s.gradient, &s.gradient).sqrt();
         if s.initial_norm == 0.0 {
             s.initial_norm = r_norm;
@@ -394,6 +428,12 @@ impl Solver {
 
     /// `hp = (M + h² (H + H_obstacles)) p` (kinematic rows zero).
     fn apply_newton_system(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
+        if let Some(assembly) = s.assembly.as_ref().filter(|_| s.assembled_current) {
+            assembly.matrix.multiply(&s.p, &mut s.hp);
+            s.contact.add_product(model, &s.p, &mut s.hp);
+            s.friction.add_product(model, &s.p, &mut s.hp);
+            return;
+        }
         let y = &self.iterate;
         let (hessian, terms, p) = (&s.hessian, &self.neighbor_terms, &s.p);
         s.product
@@ -456,8 +496,12 @@ pub(super) fn add_obstacle_forces(
     });
 }
 
-/// `z = D⁻¹ r`.
+/// `z = B r`: one multigrid cycle, or `D⁻¹ r`.
 fn apply_preconditioner(s: &mut NewtonScratch) {
+    if let (Some(multigrid), Some(assembly)) = (s.multigrid.as_mut(), s.assembly.as_ref()) {
+        multigrid.apply(&assembly.matrix, &s.cg_residual, &mut s.z);
+        return;
+    }
     let (r, dinv) = (&s.cg_residual, &s.preconditioner);
     s.z.par_iter_mut()
         .enumerate()

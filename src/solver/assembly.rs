@@ -1,0 +1,402 @@
+//! The Newton system `A = M + h² (H + H_obstacles)` of `newton-pcg` assembled as a sparse
+//! matrix of 3×3 blocks ([`BlockCsr`]), for the multigrid preconditioner of
+//! [`super::multigrid`] and a cheaper CG product than the matrix-free one.
+//!
+//! Vertex i's energy `W_i` reads its stencil `S_i = {i} ∪ bonds(i)` (the 1-ring: bonds and
+//! fans), so its Gauss–Newton Hessian ([`super::hessian`]) is an `|S_i|×|S_i|` block matrix and
+//! `H` couples each vertex with its 2-ring. The blocks are taken from the matrix-free product
+//! itself: `H_i e_{a,d}` for each stencil vertex a and axis d is the product's response
+//! ([`product_response`]) to a unit displacement, gathered at each stencil vertex as [`product_gather`] gathers it — so the
+//! assembled `A v` equals the matrix-free product to rounding (tested), with no second copy of
+//! the Hessian's algebra. Then each row sums the blocks of the stencils it belongs to, in a
+//! fixed order (the same bits on any thread count).
+//!
+//! [`product_gather`]: super::hessian::product_gather
+
+use super::hessian::{product_response, ProductInputs, VertexHessian};
+use super::kernels::NeighborTerms;
+use crate::math::{outer, Mat3, Real, Sym3, Vec3};
+use crate::model::{Model, NO_VERTEX};
+use rayon::prelude::*;
+
+/// A sparse matrix of 3×3 blocks in compressed rows (columns sorted per row).
+#[derive(Clone, Debug, Default)]
+pub struct BlockCsr {
+    /// Row r's entries are `offsets[r]..offsets[r + 1]`.
+    pub offsets: Vec<usize>,
+    /// Block column of each entry.
+    pub columns: Vec<u32>,
+    /// Block of each entry.
+    pub values: Vec<Mat3>,
+    /// The entry of each row's diagonal block.
+    pub diagonal: Vec<usize>,
+}
+
+impl BlockCsr {
+    /// A matrix with the given rows' sorted, unique columns (each row holding its diagonal) and
+    /// zero blocks.
+    pub fn from_rows(rows: &[Vec<u32>]) -> BlockCsr {
+        let mut offsets = Vec::with_capacity(rows.len() + 1);
+        offsets.push(0);
+        let mut columns = Vec::new();
+        let mut diagonal = Vec::with_capacity(rows.len());
+        for (r, row) in rows.iter().enumerate() {
+            let d = row
+                .binary_search(&(r as u32))
+                .expect("every row holds its diagonal");
+            diagonal.push(columns.len() + d);
+            columns.extend_from_slice(row);
+            offsets.push(columns.len());
+        }
+        let values = vec![Mat3::ZERO; columns.len()];
+        BlockCsr {
+            offsets,
+            columns,
+            values,
+            diagonal,
+        }
+    }
+
+    /// Number of block rows.
+    pub fn rows(&self) -> usize {
+        self.diagonal.len()
+    }
+
+    /// Columns of row r.
+    #[inline]
+    pub fn row_columns(&self, r: usize) -> &[u32] {
+        &self.columns[self.offsets[r]..self.offsets[r + 1]]
+    }
+
+    /// `(A x)_r`.
+    #[inline]
+    pub fn row_product(&self, x: &[Vec3], r: usize) -> Vec3 {
+        let range = self.offsets[r]..self.offsets[r + 1];
+        let mut sum = Vec3::ZERO;
+        for (&c, a) in self.columns[range.clone()].iter().zip(&self.values[range]) {
+            sum += *a * x[c as usize];
+        }
+        sum
+    }
+
+    /// `out = A x`.
+    pub fn multiply(&self, x: &[Vec3], out: &mut [Vec3]) {
+        out.par_iter_mut()
+            .enumerate()
+            .with_min_len(64)
+            .for_each(|(r, o)| *o = self.row_product(x, r));
+    }
+
+    /// The values split by row, to fill rows in parallel.
+    pub fn rows_mut(&mut self) -> Vec<&mut [Mat3]> {
+        split_by(&mut self.values, &self.offsets)
+    }
+}
+
+/// `data` split at `offsets` (`offsets[0] = 0`, last = `data.len()`).
+pub fn split_by<'a, T>(mut data: &'a mut [T], offsets: &[usize]) -> Vec<&'a mut [T]> {
+    let mut parts = Vec::with_capacity(offsets.len().saturating_sub(1));
+    for w in offsets.windows(2) {
+        let (head, tail) = data.split_at_mut(w[1] - w[0]);
+        parts.push(head);
+        data = tail;
+    }
+    parts
+}
+
+/// Where each stencil block of each vertex goes in the assembled matrix (built once per model).
+#[derive(Clone, Debug, Default)]
+pub struct Assembly {
+    /// Vertex i's stencil blocks are `local_offsets[i]..local_offsets[i + 1]` of `local`, row
+    /// by row (`|S_i|²` blocks; stencil position 0 is i, then its bonds in order).
+    local_offsets: Vec<usize>,
+    /// For each stencil block: its entry within its row of the matrix.
+    slots: Vec<u32>,
+    /// For each bond i → j, the index of the bond j → i.
+    reverse_bond: Vec<u32>,
+    /// Row r sums the stencil rows `sources[source_offsets[r]..source_offsets[r + 1]]`, each
+    /// `(first block in local, |S_i|)`.
+    source_offsets: Vec<usize>,
+    sources: Vec<(usize, usize)>,
+    /// The stencil blocks of the last assembly.
+    local: Vec<Mat3>,
+    /// `A` (elastic Hessian, mass and the diagonal terms of the last assembly).
+    pub matrix: BlockCsr,
+}
+
+impl Assembly {
+    /// The pattern of `A` for `model`: every vertex's 2-ring.
+    pub fn new(model: &Model) -> Assembly {
+        let n = model.vertex_count();
+        let stencil = |i: usize| {
+            std::iter::once(i as u32).chain(model.bond_neighbor[model.bonds(i)].iter().copied())
+        };
+        let mut reverse_bond = vec![0u32; model.bond_neighbor.len()];
+        for i in 0..n {
+            for k in model.bonds(i) {
+                let j = model.bond_neighbor[k] as usize;
+                let back = model
+                    .bonds(j)
+                    .find(|&b| model.bond_neighbor[b] as usize == i);
+                reverse_bond[k] = back.expect("bonds are symmetric") as u32;
+            }
+        }
+        let rows: Vec<Vec<u32>> = (0..n)
+            .into_par_iter()
+            .map(|r| {
+                let mut row: Vec<u32> = stencil(r).flat_map(|i| stencil(i as usize)).collect();
+                row.sort_unstable();
+                row.dedup();
+                row
+            })
+            .collect();
+        let matrix = BlockCsr::from_rows(&rows);
+        let mut local_offsets = Vec::with_capacity(n + 1);
+        local_offsets.push(0);
+        let mut slots = Vec::new();
+        for i in 0..n {
+            let s: Vec<u32> = stencil(i).collect();
+            for &b in &s {
+                let row = matrix.row_columns(b as usize);
+                for &a in &s {
+                    slots.push(row.binary_search(&a).expect("2-ring pattern") as u32);
+                }
+            }
+            local_offsets.push(slots.len());
+        }
+        let mut source_offsets = Vec::with_capacity(n + 1);
+        source_offsets.push(0);
+        let mut sources = Vec::new();
+        for r in 0..n {
+            let s = model.bonds(r).len() + 1;
+            sources.push((local_offsets[r], s));
+            for k in model.bonds(r) {
+                let i = model.bond_neighbor[k] as usize;
+                let si = model.bonds(i).len() + 1;
+                // r's position in S_i: 1 + its place among i's bonds
+                let at = 1 + reverse_bond[k] as usize - model.bonds(i).start;
+                sources.push((local_offsets[i] + at * si, si));
+            }
+            source_offsets.push(sources.len());
+        }
+        let local = vec![Mat3::ZERO; *local_offsets.last().unwrap_or(&0)];
+        Assembly {
+            local_offsets,
+            slots,
+            reverse_bond,
+            source_offsets,
+            sources,
+            local,
+            matrix,
+        }
+    }
+
+    /// Fills `matrix` with `A = M + h² H + diagonal(j)` at `y` (pass A's `hessian` and
+    /// `neighbors` at `y`); kinematic rows and columns are those of the identity.
+    #[allow(clippy::too_many_arguments)]
+    pub fn assemble(
+        &mut self,
+        model: &Model,
+        y: &[Vec3],
+        hessian: &[VertexHessian],
+        neighbors: &[NeighborTerms],
+        h2: Real,
+        diagonal: impl Fn(usize) -> Sym3 + Sync,
+    ) {
+        let reverse_bond = &self.reverse_bond;
+        let mut local = split_by(&mut self.local, &self.local_offsets);
+        local.par_iter_mut().enumerate().for_each(|(i, out)| {
+            stencil_blocks(model, y, hessian, neighbors, reverse_bond, i, out);
+        });
+        let (local, slots) = (&self.local, &self.slots);
+        let (source_offsets, sources) = (&self.source_offsets, &self.sources);
+        let diagonal_entry = &self.matrix.diagonal;
+        let row_offsets = &self.matrix.offsets;
+        let columns = &self.matrix.columns;
+        let mut rows = split_by(&mut self.matrix.values, row_offsets);
+        rows.par_iter_mut().enumerate().for_each(|(r, row)| {
+            row.fill(Mat3::ZERO);
+            let d = diagonal_entry[r] - row_offsets[r];
+            if model.kinematic[r] {
+                row[d] = Mat3::IDENTITY;
+                return;
+            }
+            for &(start, len) in &sources[source_offsets[r]..source_offsets[r + 1]] {
+                for (block, &slot) in local[start..start + len]
+                    .iter()
+                    .zip(&slots[start..start + len])
+                {
+                    row[slot as usize] += *block;
+                }
+            }
+            let cols = &columns[row_offsets[r]..row_offsets[r + 1]];
+            for (a, &c) in row.iter_mut().zip(cols) {
+                *a = if model.kinematic[c as usize] {
+                    Mat3::ZERO
+                } else {
+                    *a * h2
+                };
+            }
+            row[d] += Mat3::from_diagonal(Vec3::splat(model.masses[r])) + diagonal(r).to_mat3();
+        });
+    }
+}
+
+/// The blocks `∂(∇W_i)_b/∂y_a` for a, b in vertex i's stencil (row b, column a): the
+/// matrix-free product's response ([`product_response`]) to one unit displacement at a time,
+/// whose [`ProductInputs`] are written down directly (module docs).
+fn stencil_blocks(
+    model: &Model,
+    y: &[Vec3],
+    hessian: &[VertexHessian],
+    neighbors: &[NeighborTerms],
+    reverse_bond: &[u32],
+    i: usize,
+    out: &mut [Mat3],
+) {
+    let bonds = model.bonds(i);
+    let s = bonds.len() + 1;
+    let h = &hessian[i];
+    let bending = h.inverse_deformation != Mat3::ZERO;
+    let yi = y[i];
+    let weight_sum: Real = model.bond_weight[bonds.clone()].iter().sum();
+    for column in 0..s {
+        // the fans' part of dN for a unit move of the stencil vertex: dN = e × g
+        let g = if column == 0 {
+            h.fan_difference
+        } else {
+            let j = model.bond_neighbor[bonds.start + column - 1];
+            let mut g = Vec3::ZERO;
+            for &[a, b] in &model.fan_pairs[model.fans(i)] {
+                if a == j {
+                    g += y[b as usize] - yi;
+                }
+                if b == j {
+                    g -= y[a as usize] - yi;
+                }
+            }
+            g
+        };
+        for (d, e) in Vec3::AXES.into_iter().enumerate() {
+            let inputs = if column == 0 {
+                ProductInputs {
+                    dm_bonds: -outer(e, model.bond_sum[i]),
+                    dv_sum: -e * weight_sum,
+                    t_bonds: if bending {
+                        -outer(e, h.bond_sum)
+                    } else {
+                        Mat3::ZERO
+                    },
+                    dn_sum: e.cross(g),
+                }
+            } else {
+                let k = bonds.start + column - 1;
+                let (j, w) = (model.bond_neighbor[k] as usize, model.bond_weight[k]);
+                ProductInputs {
+                    dm_bonds: outer(e * w, model.bond_rest[k]),
+                    dv_sum: e * w,
+                    t_bonds: if bending {
+                        outer(e * w, y[j] - yi)
+                    } else {
+                        Mat3::ZERO
+                    },
+                    dn_sum: e.cross(g),
+                }
+            };
+            let t = product_response(model, h, &neighbors[i], &inputs, i);
+            *out[column].col_mut(d) = t.neighbor.self_gradient;
+            let n = &t.neighbor;
+            for row in 1..s {
+                let b = model.bond_neighbor[bonds.start + row - 1] as usize;
+                let back = reverse_bond[bonds.start + row - 1] as usize;
+                let (rest, w) = (model.bond_rest[back], model.bond_weight[back]);
+                let [plus, minus] = model.bond_wings[back];
+                let pick = |k: u32| if k == NO_VERTEX { yi } else { y[k as usize] };
+                // v_b − v_i of the unit move
+                let dv = match column {
+                    0 => -e,
+                    c if c == row => e,
+                    _ => Vec3::ZERO,
+                };
+                // as `product_gather` gathers vertex i's terms at b (through M_i, the
+                // residual r̃_ib, the normal N_i and X_i)
+                let gathered = (n.bond_matrix * rest + n.residual_block * dv) * w
+                    + (pick(plus) - pick(minus)).cross(n.normal_gradient)
+                    + t.residual_matrix * ((y[b] - yi) * w);
+                *out[row * s + column].col_mut(d) = gathered;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::solver::hessian::tests::{displacement, product, rigidly_moved_rest};
+    use crate::solver::kernels::newton_terms;
+
+    fn max_abs(m: &Mat3) -> Real {
+        m.to_cols_array().iter().fold(0.0, |a, b| a.max(b.abs()))
+    }
+
+    /// A stretched, folded state of the rigidly moved 7 × 7 cloth.
+    fn deformed(bending: bool) -> (Model, Vec<Vec3>) {
+        let (model, y) = rigidly_moved_rest(bending);
+        let y = y
+            .iter()
+            .enumerate()
+            .map(|(k, p)| *p * 1.1 + Vec3::new(0.0, 0.0, 0.03 * (k as Real).sin()))
+            .collect();
+        (model, y)
+    }
+
+    #[test]
+    fn assembled_product_equals_the_matrix_free_one_and_is_symmetric() {
+        for bending in [false, true] {
+            let (mut model, y) = deformed(bending);
+            model.kinematic[3] = true;
+            let n = model.vertex_count();
+            let mut hessian = vec![VertexHessian::default(); n];
+            let terms: Vec<NeighborTerms> = (0..n)
+                .map(|i| newton_terms(&model, &y, i, &mut hessian[i]).0)
+                .collect();
+            let (h2, extra) = (1e-4, |j: usize| Sym3::from_scale(0.01 * j as Real));
+            let mut assembly = Assembly::new(&model);
+            assembly.assemble(&model, &y, &hessian, &terms, h2, extra);
+            // kinematic vertices do not move (CG's p is zero there)
+            let mut v = displacement(n, 3);
+            for (v, _) in v.iter_mut().zip(&model.kinematic).filter(|(_, k)| **k) {
+                *v = Vec3::ZERO;
+            }
+            let hv = product(&model, &y, &v);
+            let mut got = vec![Vec3::ZERO; n];
+            assembly.matrix.multiply(&v, &mut got);
+            let scale = hv.iter().map(|e| e.length()).fold(0.0, Real::max) * h2;
+            assert!(scale > 0.0);
+            for j in (0..n).filter(|&j| !model.kinematic[j]) {
+                let expected = v[j] * model.masses[j] + hv[j] * h2 + extra(j) * v[j];
+                assert!(
+                    (got[j] - expected).length() <= 1e-10 * scale,
+                    "bending {bending}, vertex {j}: {} vs {expected}",
+                    got[j]
+                );
+            }
+            assert!((0..n).all(|j| !model.kinematic[j] || got[j] == Vec3::ZERO));
+            // symmetric, as the Gauss–Newton Hessian is
+            let m = &assembly.matrix;
+            let size = m.values.iter().map(max_abs).fold(0.0, Real::max);
+            for r in 0..n {
+                for (k, &c) in m.row_columns(r).iter().enumerate() {
+                    let c = c as usize;
+                    let back = m.row_columns(c).binary_search(&(r as u32)).unwrap();
+                    let gap =
+                        m.values[m.offsets[r] + k] - m.values[m.offsets[c] + back].transpose();
+                    assert!(
+                        max_abs(&gap) <= 1e-10 * size,
+                        "block ({r}, {c}) is not the transpose of ({c}, {r})"
+                    );
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,635 @@
+//! Aggregation multigrid for the Newton system of `newton-pcg` (`solver.preconditioner =
+//! "multigrid"`): one symmetric V-cycle per CG iteration as its preconditioner.
+//!
+//! - Hierarchy (once per model, from the mesh graph): each level groups its nodes into
+//!   aggregates — a node with its neighbours where none of them is taken yet, then each node
+//!   left over joins a neighbouring aggregate — and the next level's graph is the quotient.
+//!   Kinematic vertices belong to no aggregate. Coarsening stops at [`COARSEST`] nodes.
+//! - Prolongation `P`: piecewise constant (each vertex moves with its aggregate's 3
+//!   translations), so the Galerkin matrix `A_c = Pᵀ A P` is the sum of the blocks between two
+//!   aggregates — a scatter along a map fixed with the pattern, no sparse products.
+//! - Smoother: l1 block Jacobi, `x ← x + M⁻¹ (r − A x)` with `M_j = A_jj + diag(Σ_{k≠j} |A_jk|)`
+//!   (row sums of absolute entries), which converges for any SPD `A` without a damping
+//!   parameter (Baker, Falgout, Kolev & Yang 2011); [`SWEEPS`] before and after the coarse
+//!   correction, so the cycle is symmetric positive definite, as CG needs.
+//! - Coarsest level: dense Cholesky of its `3N × 3N` matrix.
+//!
+//! Every kernel runs over rows of flat arrays; sums run in a fixed order (the same bits on any
+//! thread count).
+
+use super::assembly::{split_by, BlockCsr};
+use crate::math::{Mat3, Real, Sym3, Vec3};
+use rayon::prelude::*;
+
+/// Levels with at most this many nodes are solved directly.
+pub const COARSEST: usize = 100;
+/// Smoothing sweeps before and after each coarse correction.
+pub const SWEEPS: usize = 2;
+/// A node in no aggregate.
+const NONE: u32 = u32::MAX;
+
+/// An undirected graph in compressed rows.
+#[derive(Clone, Debug, Default)]
+pub struct Graph {
+    /// Node r's neighbours are `neighbors[offsets[r]..offsets[r + 1]]`.
+    pub offsets: Vec<usize>,
+    /// Neighbours (not the node itself).
+    pub neighbors: Vec<u32>,
+}
+
+impl Graph {
+    fn nodes(&self) -> usize {
+        self.offsets.len() - 1
+    }
+
+    fn of(&self, r: usize) -> &[u32] {
+        &self.neighbors[self.offsets[r]..self.offsets[r + 1]]
+    }
+
+    fn from_rows(rows: Vec<Vec<u32>>) -> Graph {
+        let mut offsets = vec![0];
+        let mut neighbors = Vec::new();
+        for row in rows {
+            neighbors.extend(row);
+            offsets.push(neighbors.len());
+        }
+        Graph { offsets, neighbors }
+    }
+}
+
+/// One level below the finest's matrix: its aggregation and the next level's matrix.
+#[derive(Debug, Default)]
+struct Level {
+    /// Node → its aggregate (a node of the next level), or [`NONE`].
+    aggregate: Vec<u32>,
+    /// Next-level node → its nodes here.
+    member_offsets: Vec<usize>,
+    members: Vec<u32>,
+    /// For each entry of this level's matrix: the entry of the next level's matrix it adds to.
+    coarse_slots: Vec<u32>,
+    /// This level's smoother `M⁻¹` per node, and the vectors of the cycle.
+    smoother: Vec<Mat3>,
+    x: Vec<Vec3>,
+    r: Vec<Vec3>,
+    t: Vec<Vec3>,
+}
+
+/// The multigrid hierarchy and its numeric state (module docs).
+#[derive(Debug, Default)]
+pub struct Multigrid {
+    /// Levels 0 (the assembled matrix, passed in) to L−1.
+    levels: Vec<Level>,
+    /// The matrices of levels 1..=L (`coarse[l − 1]` is level l's).
+    coarse: Vec<BlockCsr>,
+    /// Extra diagonal blocks of level 0 (self-contact), added to the passed matrix.
+    extra: Vec<Sym3>,
+    /// Cholesky factor of the coarsest matrix (row major, lower), or empty when it failed …
+    factor: Vec<Real>,
+    /// … and then its smoother.
+    coarsest_smoother: Vec<Mat3>,
+    /// The coarsest level's vectors.
+    coarsest_x: Vec<Vec3>,
+    coarsest_r: Vec<Vec3>,
+}
+
+impl Multigrid {
+    /// The hierarchy for a fine matrix pattern `fine`, the mesh graph `graph` and the nodes
+    /// left out of the coarse spaces (kinematic vertices).
+    pub fn new(fine: &BlockCsr, graph: &Graph, excluded: &[bool]) -> Multigrid {
+        let mut levels = Vec::new();
+        let mut coarse: Vec<BlockCsr> = Vec::new();
+        let mut graph = graph.clone();
+        let mut excluded = excluded.to_vec();
+        loop {
+            let matrix = coarse.last().unwrap_or(fine);
+            let n = matrix.rows();
+            if n <= COARSEST {
+                break;
+            }
+            let (aggregate, count) = aggregate(&graph, &excluded);
+            if count == 0 || count * 10 > n * 9 {
+                break;
+            }
+            let mut member_offsets = vec![0usize; count + 1];
+            for &a in aggregate.iter().filter(|a| **a != NONE) {
+                member_offsets[a as usize + 1] += 1;
+            }
+            for k in 0..count {
+                member_offsets[k + 1] += member_offsets[k];
+            }
+            let mut fill = member_offsets.clone();
+            let mut members = vec![0u32; member_offsets[count]];
+            for (node, &a) in aggregate.iter().enumerate() {
+                if a != NONE {
+                    members[fill[a as usize]] = node as u32;
+                    fill[a as usize] += 1;
+                }
+            }
+            let group = |c: usize| &members[member_offsets[c]..member_offsets[c + 1]];
+            let quotient = |neighbors: &dyn Fn(usize) -> Vec<u32>, keep_self: bool| {
+                (0..count)
+                    .map(|c| {
+                        let mut row: Vec<u32> = group(c)
+                            .iter()
+                            .flat_map(|&m| neighbors(m as usize))
+                            .map(|k| aggregate[k as usize])
+                            .filter(|&a| a != NONE && (keep_self || a as usize != c))
+                            .collect();
+                        if keep_self {
+                            row.push(c as u32);
+                        }
+                        row.sort_unstable();
+                        row.dedup();
+                        row
+                    })
+                    .collect::<Vec<_>>()
+            };
+            let next_matrix =
+                BlockCsr::from_rows(&quotient(&|m| matrix.row_columns(m).to_vec(), true));
+            let next_graph = Graph::from_rows(quotient(&|m| graph.of(m).to_vec(), false));
+            let coarse_slots = (0..n)
+                .flat_map(|r| {
+                    let a = aggregate[r];
+                    let next = &next_matrix;
+                    let aggregate = &aggregate;
+                    matrix.row_columns(r).iter().map(move |&c| {
+                        let b = aggregate[c as usize];
+                        if a == NONE || b == NONE {
+                            NONE
+                        } else {
+                            let row = next.row_columns(a as usize);
+                            (next.offsets[a as usize] + row.binary_search(&b).unwrap()) as u32
+                        }
+                    })
+                })
+                .collect();
+            levels.push(Level {
+                aggregate,
+                member_offsets,
+                members,
+                coarse_slots,
+                smoother: vec![Mat3::ZERO; n],
+                x: vec![Vec3::ZERO; n],
+                r: vec![Vec3::ZERO; n],
+                t: vec![Vec3::ZERO; n],
+            });
+            coarse.push(next_matrix);
+            graph = next_graph;
+            excluded = vec![false; count];
+        }
+        let top = coarse.last().unwrap_or(fine).rows();
+        Multigrid {
+            levels,
+            coarse,
+            extra: vec![Sym3::ZERO; fine.rows()],
+            factor: Vec::new(),
+            coarsest_smoother: Vec::new(),
+            coarsest_x: vec![Vec3::ZERO; top],
+            coarsest_r: vec![Vec3::ZERO; top],
+        }
+    }
+
+    /// Number of levels, the coarsest included.
+    pub fn depth(&self) -> usize {
+        self.levels.len() + 1
+    }
+
+    /// Node counts per level, finest first.
+    pub fn sizes(&self, fine: &BlockCsr) -> Vec<usize> {
+        std::iter::once(fine.rows())
+            .chain(self.coarse.iter().map(|m| m.rows()))
+            .collect()
+    }
+
+    /// The numeric setup for the matrix `fine + diag(extra)`: coarse matrices, smoothers and the
+    /// coarsest factor.
+    pub fn setup(&mut self, fine: &BlockCsr, extra: &[Sym3]) {
+        self.extra.copy_from_slice(extra);
+        for l in 0..self.levels.len() {
+            let (done, rest) = self.coarse.split_at_mut(l);
+            let matrix = if l == 0 { fine } else { &done[l - 1] };
+            let extra = (l == 0).then_some(self.extra.as_slice());
+            let level = &mut self.levels[l];
+            l1_smoother(matrix, extra, &mut level.smoother);
+            galerkin(matrix, extra, level, &mut rest[0]);
+        }
+        let top = self.coarse.last().unwrap_or(fine);
+        let extra = self.coarse.is_empty().then_some(self.extra.as_slice());
+        self.factor = dense_cholesky(top, extra);
+        if self.factor.is_empty() {
+            // rounding made the coarsest matrix indefinite: one smoothing sweep instead
+            self.coarsest_smoother.resize(top.rows(), Mat3::ZERO);
+            l1_smoother(top, extra, &mut self.coarsest_smoother);
+        }
+    }
+
+    /// `x = A⁻¹ b` on the coarsest level (or one smoothing sweep where its factor failed).
+    fn solve_coarsest(factor: &[Real], smoother: &[Mat3], b: &[Vec3], x: &mut [Vec3]) {
+        if factor.is_empty() {
+            for ((x, m), b) in x.iter_mut().zip(smoother).zip(b) {
+                *x = *m * *b;
+            }
+        } else {
+            cholesky_solve(factor, b, x);
+        }
+    }
+
+    /// `z = B r`, one V-cycle from zero (module docs).
+    pub fn apply(&mut self, fine: &BlockCsr, r: &[Vec3], z: &mut [Vec3]) {
+        let depth = self.levels.len();
+        if depth == 0 {
+            Self::solve_coarsest(&self.factor, &self.coarsest_smoother, r, z);
+            return;
+        }
+        self.levels[0].r.copy_from_slice(r);
+        // down: smooth, restrict the residual
+        for l in 0..depth {
+            let matrix = if l == 0 { fine } else { &self.coarse[l - 1] };
+            let extra = (l == 0).then_some(self.extra.as_slice());
+            let (here, below) = self.levels.split_at_mut(l + 1);
+            let level = &mut here[l];
+            level.x.fill(Vec3::ZERO);
+            for _ in 0..SWEEPS {
+                sweep(matrix, extra, level);
+            }
+            residual(matrix, extra, level);
+            let next_r = match below.first_mut() {
+                Some(next) => &mut next.r,
+                None => &mut self.coarsest_r,
+            };
+            let (t, offsets, members) = (&level.t, &level.member_offsets, &level.members);
+            next_r.par_iter_mut().enumerate().for_each(|(c, rc)| {
+                *rc = members[offsets[c]..offsets[c + 1]]
+                    .iter()
+                    .map(|&m| t[m as usize])
+                    .fold(Vec3::ZERO, |a, b| a + b);
+            });
+        }
+        Self::solve_coarsest(
+            &self.factor,
+            &self.coarsest_smoother,
+            &self.coarsest_r,
+            &mut self.coarsest_x,
+        );
+        // up: prolong the correction, smooth
+        for l in (0..depth).rev() {
+            let matrix = if l == 0 { fine } else { &self.coarse[l - 1] };
+            let extra = (l == 0).then_some(self.extra.as_slice());
+            let (here, below) = self.levels.split_at_mut(l + 1);
+            let level = &mut here[l];
+            let correction = match below.first() {
+                Some(next) => &next.x,
+                None => &self.coarsest_x,
+            };
+            let aggregate = &level.aggregate;
+            level.x.par_iter_mut().enumerate().for_each(|(k, x)| {
+                if aggregate[k] != NONE {
+                    *x += correction[aggregate[k] as usize];
+                }
+            });
+            for _ in 0..SWEEPS {
+                sweep(matrix, extra, level);
+            }
+        }
+        z.copy_from_slice(&self.levels[0].x);
+    }
+}
+
+/// Greedy aggregation of `graph` (module docs): aggregate of each node, and their number.
+fn aggregate(graph: &Graph, excluded: &[bool]) -> (Vec<u32>, usize) {
+    let n = graph.nodes();
+    let mut aggregate = vec![NONE; n];
+    let mut count = 0u32;
+    let free = |a: &[u32], k: u32| excluded[k as usize] || a[k as usize] == NONE;
+    for i in 0..n {
+        if excluded[i] || aggregate[i] != NONE {
+            continue;
+        }
+        if graph.of(i).iter().all(|&k| free(&aggregate, k)) {
+            aggregate[i] = count;
+            for &k in graph.of(i) {
+                if !excluded[k as usize] {
+                    aggregate[k as usize] = count;
+                }
+            }
+            count += 1;
+        }
+    }
+    // the rest join a neighbouring aggregate of the first pass …
+    let first = aggregate.clone();
+    for i in 0..n {
+        if excluded[i] || aggregate[i] != NONE {
+            continue;
+        }
+        if let Some(&k) = graph.of(i).iter().find(|&&k| first[k as usize] != NONE) {
+            aggregate[i] = first[k as usize];
+        }
+    }
+    // … or, with none, form their own
+    for i in 0..n {
+        if excluded[i] || aggregate[i] != NONE {
+            continue;
+        }
+        aggregate[i] = count;
+        for &k in graph.of(i) {
+            if !excluded[k as usize] && aggregate[k as usize] == NONE {
+                aggregate[k as usize] = count;
+            }
+        }
+        count += 1;
+    }
+    (aggregate, count as usize)
+}
+
+/// `(A x)_r` of a level (`extra`: level 0's added diagonal).
+#[inline]
+fn row_product(matrix: &BlockCsr, extra: Option<&[Sym3]>, x: &[Vec3], r: usize) -> Vec3 {
+    let ax = matrix.row_product(x, r);
+    match extra {
+        Some(e) => ax + e[r] * x[r],
+        None => ax,
+    }
+}
+
+/// `t = r − A x`.
+fn residual(matrix: &BlockCsr, extra: Option<&[Sym3]>, level: &mut Level) {
+    let (x, r) = (&level.x, &level.r);
+    level
+        .t
+        .par_iter_mut()
+        .enumerate()
+        .with_min_len(64)
+        .for_each(|(k, t)| *t = r[k] - row_product(matrix, extra, x, k));
+}
+
+/// One smoothing sweep `x ← x + M⁻¹ (r − A x)`.
+fn sweep(matrix: &BlockCsr, extra: Option<&[Sym3]>, level: &mut Level) {
+    residual(matrix, extra, level);
+    let (t, smoother) = (&level.t, &level.smoother);
+    level
+        .x
+        .par_iter_mut()
+        .enumerate()
+        .with_min_len(64)
+        .for_each(|(k, x)| *x += smoother[k] * t[k]);
+}
+
+/// The l1 block-Jacobi smoother `M⁻¹` (module docs).
+fn l1_smoother(matrix: &BlockCsr, extra: Option<&[Sym3]>, out: &mut [Mat3]) {
+    out.par_iter_mut()
+        .enumerate()
+        .with_min_len(64)
+        .for_each(|(r, m)| {
+            let range = matrix.offsets[r]..matrix.offsets[r + 1];
+            let d = matrix.diagonal[r];
+            let mut l1 = Vec3::ZERO;
+            for k in range.filter(|&k| k != d) {
+                let a = matrix.values[k].transpose(); // rows as columns
+                l1 += a.x_axis.abs() + a.y_axis.abs() + a.z_axis.abs();
+            }
+            let mut block = matrix.values[d] + Mat3::from_diagonal(l1);
+            if let Some(e) = extra {
+                block += e[r].to_mat3();
+            }
+            *m = if block.determinant().abs() > 0.0 {
+                block.inverse()
+            } else {
+                Mat3::ZERO
+            };
+        });
+}
+
+/// The next level's matrix `Pᵀ A P` (module docs).
+fn galerkin(matrix: &BlockCsr, extra: Option<&[Sym3]>, level: &Level, next: &mut BlockCsr) {
+    let (offsets, members) = (&level.member_offsets, &level.members);
+    let slots = &level.coarse_slots;
+    let next_offsets = next.offsets.clone();
+    let mut rows = split_by(&mut next.values, &next_offsets);
+    rows.par_iter_mut().enumerate().for_each(|(c, row)| {
+        row.fill(Mat3::ZERO);
+        let base = next_offsets[c];
+        for &m in &members[offsets[c]..offsets[c + 1]] {
+            let m = m as usize;
+            let range = matrix.offsets[m]..matrix.offsets[m + 1];
+            for (&slot, block) in slots[range.clone()].iter().zip(&matrix.values[range]) {
+                if slot != NONE {
+                    row[slot as usize - base] += *block;
+                }
+            }
+            if let Some(e) = extra {
+                let d = slots[matrix.diagonal[m]] as usize - base;
+                row[d] += e[m].to_mat3();
+            }
+        }
+    });
+}
+
+/// Lower Cholesky factor (row major) of the dense form of `matrix + diag(extra)`, or empty
+/// when a pivot is not positive.
+fn dense_cholesky(matrix: &BlockCsr, extra: Option<&[Sym3]>) -> Vec<Real> {
+    let n = 3 * matrix.rows();
+    let mut a = vec![0.0; n * n];
+    for r in 0..matrix.rows() {
+        for k in matrix.offsets[r]..matrix.offsets[r + 1] {
+            let c = matrix.columns[k] as usize;
+            let mut block = matrix.values[k];
+            if let (Some(e), true) = (extra, c == r) {
+                block += e[r].to_mat3();
+            }
+            for (q, col) in [block.x_axis, block.y_axis, block.z_axis]
+                .iter()
+                .enumerate()
+            {
+                for p in 0..3 {
+                    a[(3 * r + p) * n + 3 * c + q] = col[p];
+                }
+            }
+        }
+    }
+    for j in 0..n {
+        let mut d = a[j * n + j];
+        for k in 0..j {
+            d -= a[j * n + k] * a[j * n + k];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return Vec::new();
+        }
+        let d = d.sqrt();
+        a[j * n + j] = d;
+        for i in j + 1..n {
+            let mut s = a[i * n + j];
+            for k in 0..j {
+                s -= a[i * n + k] * a[j * n + k];
+            }
+            a[i * n + j] = s / d;
+        }
+    }
+    a
+}
+
+/// `x = (L Lᵀ)⁻¹ b` with the factor of [`dense_cholesky`].
+fn cholesky_solve(factor: &[Real], b: &[Vec3], x: &mut [Vec3]) {
+    let n = 3 * b.len();
+    let mut y: Vec<Real> = b.iter().flat_map(|v| v.to_array()).collect();
+    for i in 0..n {
+        let mut s = y[i];
+        for k in 0..i {
+            s -= factor[i * n + k] * y[k];
+        }
+        y[i] = s / factor[i * n + i];
+    }
+    for i in (0..n).rev() {
+        let mut s = y[i];
+        for k in i + 1..n {
+            s -= factor[k * n + i] * y[k];
+        }
+        y[i] = s / factor[i * n + i];
+    }
+    for (v, c) in x.iter_mut().zip(y.chunks_exact(3)) {
+        *v = Vec3::new(c[0], c[1], c[2]);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bench::hanging_cloth_model;
+    use crate::model::Model;
+    use crate::solver::assembly::Assembly;
+    use crate::solver::hessian::tests::displacement;
+    use crate::solver::kernels::{newton_terms, NeighborTerms, VertexHessian};
+
+    /// The Newton system of a `n × n` hanging cloth, stretched by 5 % and rippled, at step `h`.
+    fn system(n: usize, h: Real) -> (Model, Assembly) {
+        let (model, _) = hanging_cloth_model(n, 5000.0, 1.0, 0.2);
+        let v = model.vertex_count();
+        let y: Vec<Vec3> = model
+            .rest_positions
+            .iter()
+            .map(|p| Vec3::new(p.x * 1.05, p.y, 0.01 * (9.0 * p.x).sin()))
+            .collect();
+        let mut hessian = vec![VertexHessian::default(); v];
+        let terms: Vec<NeighborTerms> = (0..v)
+            .map(|i| newton_terms(&model, &y, i, &mut hessian[i]).0)
+            .collect();
+        let mut assembly = Assembly::new(&model);
+        assembly.assemble(&model, &y, &hessian, &terms, h * h, |_| Sym3::ZERO);
+        (model, assembly)
+    }
+
+    fn hierarchy(model: &Model, assembly: &Assembly) -> Multigrid {
+        let graph = Graph {
+            offsets: model.bond_offsets.iter().map(|&o| o as usize).collect(),
+            neighbors: model.bond_neighbor.clone(),
+        };
+        let mut multigrid = Multigrid::new(&assembly.matrix, &graph, &model.kinematic);
+        let extra = vec![Sym3::ZERO; model.vertex_count()];
+        multigrid.setup(&assembly.matrix, &extra);
+        multigrid
+    }
+
+    fn dot(a: &[Vec3], b: &[Vec3]) -> Real {
+        a.iter().zip(b).map(|(p, q)| p.dot(*q)).sum()
+    }
+
+    /// Free-vertex part of a random vector (CG's vectors are zero at kinematic vertices).
+    fn free_random(model: &Model, seed: u64) -> Vec<Vec3> {
+        let mut v = displacement(model.vertex_count(), seed);
+        for (v, &k) in v.iter_mut().zip(&model.kinematic) {
+            if k {
+                *v = Vec3::ZERO;
+            }
+        }
+        v
+    }
+
+    /// PCG iterations to reduce `‖b − A x‖` by 1e-8.
+    fn pcg_iterations(
+        matrix: &BlockCsr,
+        b: &[Vec3],
+        mut precondition: impl FnMut(&[Vec3], &mut [Vec3]),
+    ) -> usize {
+        let n = b.len();
+        let (mut x, mut r) = (vec![Vec3::ZERO; n], b.to_vec());
+        let (mut z, mut ap) = (vec![Vec3::ZERO; n], vec![Vec3::ZERO; n]);
+        precondition(&r, &mut z);
+        let mut p = z.clone();
+        let mut rz = dot(&r, &z);
+        let target = 1e-8 * dot(b, b).sqrt();
+        for k in 1..=2000 {
+            matrix.multiply(&p, &mut ap);
+            let a = rz / dot(&p, &ap);
+            for j in 0..n {
+                x[j] += p[j] * a;
+                r[j] -= ap[j] * a;
+            }
+            if dot(&r, &r).sqrt() <= target {
+                return k;
+            }
+            precondition(&r, &mut z);
+            let next = dot(&r, &z);
+            for j in 0..n {
+                p[j] = z[j] + p[j] * (next / rz);
+            }
+            rz = next;
+        }
+        usize::MAX
+    }
+
+    #[test]
+    fn the_cycle_is_symmetric_positive_definite() {
+        let (model, assembly) = system(24, 1.0 / 60.0);
+        let mut multigrid = hierarchy(&model, &assembly);
+        let sizes = multigrid.sizes(&assembly.matrix);
+        assert!(multigrid.depth() >= 2, "levels {sizes:?}");
+        assert!(*sizes.last().unwrap() <= COARSEST, "levels {sizes:?}");
+        let n = model.vertex_count();
+        let (u, v) = (free_random(&model, 1), free_random(&model, 2));
+        let (mut bu, mut bv) = (vec![Vec3::ZERO; n], vec![Vec3::ZERO; n]);
+        multigrid.apply(&assembly.matrix, &u, &mut bu);
+        multigrid.apply(&assembly.matrix, &v, &mut bv);
+        let (ubv, vbu) = (dot(&u, &bv), dot(&v, &bu));
+        assert!(
+            (ubv - vbu).abs() <= 1e-10 * ubv.abs().max(vbu.abs()),
+            "{ubv} vs {vbu}"
+        );
+        for seed in 3..8 {
+            let w = free_random(&model, seed);
+            let mut bw = vec![Vec3::ZERO; n];
+            multigrid.apply(&assembly.matrix, &w, &mut bw);
+            assert!(dot(&w, &bw) > 0.0);
+        }
+    }
+
+    #[test]
+    fn cuts_the_cg_iterations_of_a_stiff_cloth_and_grows_slower_with_resolution() {
+        // block Jacobi's count grows like the mesh's inverse spacing; one V-cycle per
+        // iteration needs several times fewer, and grows less from 20² to 40² vertices
+        let mut counts = Vec::new();
+        for n in [20, 40] {
+            let (model, assembly) = system(n, 1.0 / 60.0);
+            let b = free_random(&model, 9);
+            let m = &assembly.matrix;
+            let inverse: Vec<Mat3> = (0..m.rows())
+                .map(|r| m.values[m.diagonal[r]].inverse())
+                .collect();
+            let jacobi = pcg_iterations(m, &b, |r, z| {
+                for ((z, r), d) in z.iter_mut().zip(r).zip(&inverse) {
+                    *z = *d * *r;
+                }
+            });
+            let mut multigrid = hierarchy(&model, &assembly);
+            let cycle = pcg_iterations(m, &b, |r, z| multigrid.apply(m, r, z));
+            counts.push((jacobi, cycle));
+        }
+        let [(j20, m20), (j40, m40)] = [counts[0], counts[1]];
+        assert!(
+            m20 * 3 <= j20 && m40 * 3 <= j40,
+            "(block Jacobi, multigrid): {counts:?}"
+        );
+        assert!(
+            (m40 as Real / m20 as Real) < (j40 as Real / j20 as Real),
+            "(block Jacobi, multigrid): {counts:?}"
+        );
+    }
+}
