@@ -67,8 +67,11 @@ pub enum Preconditioner {
     /// The paper's 3×3 blocks `D_i` (Eq. 43), inverted: one multiply per vertex.
     BlockJacobi,
     /// One V-cycle of aggregation multigrid on the assembled system (`solver::multigrid`).
-    #[default]
     Multigrid,
+    /// Block Jacobi, and multigrid for the rest of a step once a linear solve of it needs more
+    /// than 10 CG iterations (cheap systems never pay for the assembly).
+    #[default]
+    Auto,
 }
 
 impl Preconditioner {
@@ -77,6 +80,7 @@ impl Preconditioner {
         match self {
             Preconditioner::BlockJacobi => "block-jacobi",
             Preconditioner::Multigrid => "multigrid",
+            Preconditioner::Auto => "auto",
         }
     }
 }

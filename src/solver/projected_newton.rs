@@ -33,6 +33,10 @@ use rayon::prelude::*;
 
 /// Most CG iterations per Newton step.
 const MAX_CG: usize = 200;
+/// `solver.preconditioner = "auto"`: block-Jacobi CG iterations after which the step switches
+/// to multigrid (where the two cost the same on the built-in scenes: 10–15 block-Jacobi
+/// iterations per Newton iteration).
+const AUTO_SWITCH: usize = 10;
 /// Most halvings of the Newton step.
 const MAX_BACKTRACKS: usize = 20;
 /// Armijo's sufficient-decrease constant.
@@ -80,8 +84,10 @@ pub struct NewtonScratch {
     /// hierarchy (built on first use).
     assembly: Option<Assembly>,
     multigrid: Option<Multigrid>,
-    /// Whether `assembly` holds this iteration's system (else CG's product is matrix-free).
+    /// Whether `assembly` holds this iteration's system (else CG's product is matrix-free) …
     assembled_current: bool,
+    /// … and whether this step's CG is preconditioned by `multigrid` (set up in this step).
+    multigrid_active: bool,
 }
 
 impl NewtonScratch {
@@ -118,12 +124,14 @@ impl NewtonScratch {
             assembly: None,
             multigrid: None,
             assembled_current: false,
+            multigrid_active: false,
         };
     }
 
     /// A new step: the forcing term's scale is the step's first residual.
     pub fn begin_step(&mut self) {
         self.initial_norm = 0.0;
+        self.multigrid_active = false;
         self.lag_pending = true;
         self.terms_at.clear();
     }
@@ -290,28 +298,14 @@ impl Solver {
         }
 
         // PCG on (M + h² H) x = r
-        // multigrid: the system assembled and the hierarchy set up at the step's first
-        // iteration only; later iterations keep that preconditioner (as many CG iterations on
-        // cloth-over-ball as a fresh one, at a quarter of the assembly cost) and run CG on the
-        // matrix-free product
+        // multigrid: the system assembled and the hierarchy set up once per step (at its first
+        // iteration, or under "auto" where block Jacobi's CG runs long) and kept for the step's
+        // later iterations, whose CG runs on the matrix-free product (as many CG iterations on
+        // cloth-over-ball as a fresh one, at a quarter of the assembly cost)
         s.assembled_current = false;
-        let first_iteration = s.initial_norm == 0.0 || s.multigrid.is_none();
-        if self.params.preconditioner == Preconditioner::Multigrid && first_iteration {
-            s.assembled_current = true;
-            let assembly = s.assembly.get_or_insert_with(|| Assembly::new(model));
-            let obstacle = &s.obstacle;
-            let (y, hessian) = (&self.iterate, &s.hessian);
-            assembly.assemble(model, y, hessian, &self.neighbor_terms, h2, |j| {
-                obstacle[j].hessian * h2
-            });
-            let multigrid = s.multigrid.get_or_insert_with(|| {
-                let graph = Graph {
-                    offsets: model.bond_offsets.iter().map(|&o| o as usize).collect(),
-                    neighbors: model.bond_neighbor.clone(),
-                };
-                Multigrid::new(&assembly.matrix, &graph, &model.kinematic)
-            });
-            multigrid.setup(&assembly.matrix, &s.contact_block);
+        let preconditioner = self.params.preconditioner;
+        if preconditioner == Preconditioner::Multigrid && !s.multigrid_active {
+            set_up_multigrid(s, model, &self.iterate, &self.neighbor_terms, h2);
         }
         let r_norm = dot(&s.gradient, &s.gradient).sqrt();
         if s.initial_norm == 0.0 {
@@ -323,7 +317,15 @@ impl Solver {
         apply_preconditioner(s);
         s.p.copy_from_slice(&s.z);
         let mut rz = dot(&s.cg_residual, &s.z);
-        for _ in 0..MAX_CG {
+        for k in 0..MAX_CG {
+            if preconditioner == Preconditioner::Auto && k == AUTO_SWITCH && !s.multigrid_active {
+                // block Jacobi runs long: multigrid for the rest of the step, CG restarted
+                // from its iterate with the new preconditioner
+                set_up_multigrid(s, model, &self.iterate, &self.neighbor_terms, h2);
+                apply_preconditioner(s);
+                s.p.copy_from_slice(&s.z);
+                rz = dot(&s.cg_residual, &s.z);
+            }
             self.linear_iterations += 1;
             self.apply_newton_system(s, model, h2);
             let curvature = dot(&s.p, &s.hp);
@@ -496,9 +498,36 @@ pub(super) fn add_obstacle_forces(
     });
 }
 
+/// Assembles the system at `y` and sets up the multigrid cycle on it (with self-contact's
+/// diagonal blocks), for the rest of the step.
+fn set_up_multigrid(
+    s: &mut NewtonScratch,
+    model: &Model,
+    y: &[Vec3],
+    neighbors: &[NeighborTerms],
+    h2: Real,
+) {
+    let assembly = s.assembly.get_or_insert_with(|| Assembly::new(model));
+    let obstacle = &s.obstacle;
+    assembly.assemble(model, y, &s.hessian, neighbors, h2, |j| {
+        obstacle[j].hessian * h2
+    });
+    let multigrid = s.multigrid.get_or_insert_with(|| {
+        let graph = Graph {
+            offsets: model.bond_offsets.iter().map(|&o| o as usize).collect(),
+            neighbors: model.bond_neighbor.clone(),
+        };
+        Multigrid::new(&assembly.matrix, &graph, &model.kinematic)
+    });
+    multigrid.setup(&assembly.matrix, &s.contact_block);
+    s.assembled_current = true;
+    s.multigrid_active = true;
+}
+
 /// `z = B r`: one multigrid cycle, or `D⁻¹ r`.
 fn apply_preconditioner(s: &mut NewtonScratch) {
-    if let (Some(multigrid), Some(assembly)) = (s.multigrid.as_mut(), s.assembly.as_ref()) {
+    let multigrid = s.multigrid.as_mut().filter(|_| s.multigrid_active);
+    if let (Some(multigrid), Some(assembly)) = (multigrid, s.assembly.as_ref()) {
         multigrid.apply(&assembly.matrix, &s.cg_residual, &mut s.z);
         return;
     }
