@@ -6,17 +6,17 @@
 //! fans), so its Gauss–Newton Hessian ([`super::hessian`]) is an `|S_i|×|S_i|` block matrix and
 //! `H` couples each vertex with its 2-ring. The blocks are taken from the matrix-free product
 //! itself: `H_i e_{a,d}` for each stencil vertex a and axis d is the product's response
-//! ([`product_response`]) to a unit displacement, gathered at each stencil vertex as [`product_gather`] gathers it — so the
-//! assembled `A v` equals the matrix-free product to rounding (tested), with no second copy of
-//! the Hessian's algebra. Then each row sums the blocks of the stencils it belongs to, in a
+//! ([`product_response`]) to a unit displacement, gathered at each stencil vertex as
+//! [`product_gather`] gathers it (the same per-bond terms) — so the assembled `A v` equals the
+//! matrix-free product to rounding (tested), with no second copy of the Hessian's algebra. Then each row sums the blocks of the stencils it belongs to, in a
 //! fixed order (the same bits on any thread count).
 //!
 //! [`product_gather`]: super::hessian::product_gather
 
 use super::hessian::{product_response, ProductInputs, VertexHessian};
-use super::kernels::NeighborTerms;
+use super::kernels::{through_bond, wing_difference, NeighborTerms};
 use crate::math::{outer, Mat3, Real, Sym3, Vec3};
-use crate::model::{Model, NO_VERTEX};
+use crate::model::Model;
 use rayon::prelude::*;
 
 /// A sparse matrix of 3×3 blocks in compressed rows (columns sorted per row).
@@ -85,11 +85,6 @@ impl BlockCsr {
             .enumerate()
             .with_min_len(64)
             .for_each(|(r, o)| *o = self.row_product(x, r));
-    }
-
-    /// The values split by row, to fill rows in parallel.
-    pub fn rows_mut(&mut self) -> Vec<&mut [Mat3]> {
-        split_by(&mut self.values, &self.offsets)
     }
 }
 
@@ -193,7 +188,6 @@ impl Assembly {
 
     /// Fills `matrix` with `A = M + h² H + diagonal(j)` at `y` (pass A's `hessian` and
     /// `neighbors` at `y`); kinematic rows and columns are those of the identity.
-    #[allow(clippy::too_many_arguments)]
     pub fn assemble(
         &mut self,
         model: &Model,
@@ -310,18 +304,16 @@ fn stencil_blocks(
                 let b = model.bond_neighbor[bonds.start + row - 1] as usize;
                 let back = reverse_bond[bonds.start + row - 1] as usize;
                 let (rest, w) = (model.bond_rest[back], model.bond_weight[back]);
-                let [plus, minus] = model.bond_wings[back];
-                let pick = |k: u32| if k == NO_VERTEX { yi } else { y[k as usize] };
                 // v_b − v_i of the unit move
                 let dv = match column {
                     0 => -e,
                     c if c == row => e,
                     _ => Vec3::ZERO,
                 };
-                // as `product_gather` gathers vertex i's terms at b (through M_i, the
-                // residual r̃_ib, the normal N_i and X_i)
-                let gathered = (n.bond_matrix * rest + n.residual_block * dv) * w
-                    + (pick(plus) - pick(minus)).cross(n.normal_gradient)
+                // as `product_gather` gathers vertex i's terms at b (through M_i and the
+                // residual r̃_ib, the normal N_i, and X_i)
+                let gathered = through_bond(n, rest, w, dv)
+                    + wing_difference(y, i, model.bond_wings[back]).cross(n.normal_gradient)
                     + t.residual_matrix * ((y[b] - yi) * w);
                 *out[row * s + column].col_mut(d) = gathered;
             }

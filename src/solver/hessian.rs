@@ -174,19 +174,6 @@ pub fn product_terms(
     v: &[Vec3],
     i: usize,
 ) -> ProductTerms {
-    product_terms_with(model, y, hessian, neighbors, |k| v[k], i)
-}
-
-/// [`product_terms`] with the displacement read through `v(k)`.
-#[inline(always)]
-pub fn product_terms_with(
-    model: &Model,
-    y: &[Vec3],
-    hessian: &[VertexHessian],
-    neighbors: &[NeighborTerms],
-    v: impl Fn(usize) -> Vec3,
-    i: usize,
-) -> ProductTerms {
     let inputs = product_inputs(model, y, &hessian[i], v, i);
     product_response(model, &hessian[i], &neighbors[i], &inputs, i)
 }
@@ -215,16 +202,16 @@ impl ProductInputs {
     };
 }
 
-/// [`ProductInputs`] of vertex i for displacement `v(k)`.
+/// [`ProductInputs`] of vertex i for displacement `v`.
 #[inline(always)]
-pub fn product_inputs(
+fn product_inputs(
     model: &Model,
     y: &[Vec3],
     h: &VertexHessian,
-    v: impl Fn(usize) -> Vec3,
+    v: &[Vec3],
     i: usize,
 ) -> ProductInputs {
-    let (yi, vi) = (y[i], v(i));
+    let (yi, vi) = (y[i], v[i]);
     let bonds = model.bonds(i);
     let bending = h.inverse_deformation != Mat3::ZERO;
     let mut inputs = ProductInputs::ZERO;
@@ -233,7 +220,7 @@ pub fn product_inputs(
         .zip(&model.bond_rest[bonds.clone()])
         .zip(&model.bond_weight[bonds])
     {
-        let dv = (v(j as usize) - vi) * w;
+        let dv = (v[j as usize] - vi) * w;
         inputs.dm_bonds += outer(dv, xi);
         inputs.dv_sum += dv;
         if bending {
@@ -242,7 +229,7 @@ pub fn product_inputs(
     }
     for &[a, b] in &model.fan_pairs[model.fans(i)] {
         let (a, b) = (a as usize, b as usize);
-        inputs.dn_sum += (v(a) - vi).cross(y[b] - yi) + (y[a] - yi).cross(v(b) - vi);
+        inputs.dn_sum += (v[a] - vi).cross(y[b] - yi) + (y[a] - yi).cross(v[b] - vi);
     }
     inputs
 }

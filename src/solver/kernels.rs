@@ -321,14 +321,25 @@ pub(crate) fn gather_bonds<'a>(
     {
         let i = i as usize;
         let t = neighbor(i);
-        // ∂W_i/∂y_j through M_i and through the residual r̃_ij (module docs; ω_ij = ω_ji) …
-        gradient += (t.bond_matrix * xi_ji + t.residual_block * (xj - x[i])) * w;
-        // … and through the normal N_i: triangles (i, j, k₊) and (i, k₋, j).
-        let yi = y[i];
-        let pick = |k: u32| if k == NO_VERTEX { yi } else { y[k as usize] };
-        gradient += (pick(plus) - pick(minus)).cross(t.normal_gradient);
+        gradient += through_bond(t, xi_ji, w, xj - x[i]);
+        gradient += wing_difference(y, i, [plus, minus]).cross(t.normal_gradient);
     }
     gradient
+}
+
+/// `∂W_i/∂y_j` through `M_i` and through the residual `r̃_ij` (module docs; `ω_ij = ω_ji`),
+/// from i's gathered terms, the bond j → i's rest vector and weight, and `dx = x_j − x_i`.
+#[inline(always)]
+pub(crate) fn through_bond(t: &NeighborTerms, xi_ji: Vec3, w: Real, dx: Vec3) -> Vec3 {
+    (t.bond_matrix * xi_ji + t.residual_block * dx) * w
+}
+
+/// `y_k₊ − y_k₋` for the wings of a bond j → i (triangles (i, j, k₊) and (i, k₋, j); a missing
+/// wing is i): crossed with `∂W_i/∂N_i`, the bond's part of `∂W_i/∂y_j` through the normal.
+#[inline(always)]
+pub(crate) fn wing_difference(y: &[Vec3], i: usize, [plus, minus]: [u32; 2]) -> Vec3 {
+    let pick = |k: u32| if k == NO_VERTEX { y[i] } else { y[k as usize] };
+    pick(plus) - pick(minus)
 }
 
 /// `(H Δ)_j = m_j Δ_j + h² Σ_i (B_i + B_j)(Δ_j − Δ_i)`: the linearised system of Eq. 24 applied

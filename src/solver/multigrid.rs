@@ -19,6 +19,7 @@
 
 use super::assembly::{split_by, BlockCsr};
 use crate::math::{Mat3, Real, Sym3, Vec3};
+use crate::model::Model;
 use rayon::prelude::*;
 
 /// Levels with at most this many nodes are solved directly.
@@ -38,6 +39,14 @@ pub struct Graph {
 }
 
 impl Graph {
+    /// The mesh graph of `model`: each vertex's bonds (its 1-ring).
+    pub fn of_bonds(model: &Model) -> Graph {
+        Graph {
+            offsets: model.bond_offsets.iter().map(|&o| o as usize).collect(),
+            neighbors: model.bond_neighbor.clone(),
+        }
+    }
+
     fn nodes(&self) -> usize {
         self.offsets.len() - 1
     }
@@ -83,13 +92,20 @@ pub struct Multigrid {
     coarse: Vec<BlockCsr>,
     /// Extra diagonal blocks of level 0 (self-contact), added to the passed matrix.
     extra: Vec<Sym3>,
-    /// Cholesky factor of the coarsest matrix (row major, lower), or empty when it failed …
+    coarsest: Coarsest,
+}
+
+/// The coarsest level's direct solve.
+#[derive(Debug, Default)]
+struct Coarsest {
+    /// Cholesky factor of its matrix (row major, lower), or empty when that failed …
     factor: Vec<Real>,
     /// … and then its smoother.
-    coarsest_smoother: Vec<Mat3>,
-    /// The coarsest level's vectors.
-    coarsest_x: Vec<Vec3>,
-    coarsest_r: Vec<Vec3>,
+    smoother: Vec<Mat3>,
+    /// Its right-hand side and solution, and the solve's scalars.
+    r: Vec<Vec3>,
+    x: Vec<Vec3>,
+    work: Vec<Real>,
 }
 
 impl Multigrid {
@@ -110,59 +126,12 @@ impl Multigrid {
             if count == 0 || count * 10 > n * 9 {
                 break;
             }
-            let mut member_offsets = vec![0usize; count + 1];
-            for &a in aggregate.iter().filter(|a| **a != NONE) {
-                member_offsets[a as usize + 1] += 1;
-            }
-            for k in 0..count {
-                member_offsets[k + 1] += member_offsets[k];
-            }
-            let mut fill = member_offsets.clone();
-            let mut members = vec![0u32; member_offsets[count]];
-            for (node, &a) in aggregate.iter().enumerate() {
-                if a != NONE {
-                    members[fill[a as usize]] = node as u32;
-                    fill[a as usize] += 1;
-                }
-            }
-            let group = |c: usize| &members[member_offsets[c]..member_offsets[c + 1]];
-            let quotient = |neighbors: &dyn Fn(usize) -> Vec<u32>, keep_self: bool| {
-                (0..count)
-                    .map(|c| {
-                        let mut row: Vec<u32> = group(c)
-                            .iter()
-                            .flat_map(|&m| neighbors(m as usize))
-                            .map(|k| aggregate[k as usize])
-                            .filter(|&a| a != NONE && (keep_self || a as usize != c))
-                            .collect();
-                        if keep_self {
-                            row.push(c as u32);
-                        }
-                        row.sort_unstable();
-                        row.dedup();
-                        row
-                    })
-                    .collect::<Vec<_>>()
-            };
+            let (member_offsets, members) = members_of(&aggregate, count);
+            let groups = (&aggregate[..], &member_offsets[..], &members[..]);
             let next_matrix =
-                BlockCsr::from_rows(&quotient(&|m| matrix.row_columns(m).to_vec(), true));
-            let next_graph = Graph::from_rows(quotient(&|m| graph.of(m).to_vec(), false));
-            let coarse_slots = (0..n)
-                .flat_map(|r| {
-                    let a = aggregate[r];
-                    let next = &next_matrix;
-                    let aggregate = &aggregate;
-                    matrix.row_columns(r).iter().map(move |&c| {
-                        let b = aggregate[c as usize];
-                        if a == NONE || b == NONE {
-                            NONE
-                        } else {
-                            let row = next.row_columns(a as usize);
-                            (next.offsets[a as usize] + row.binary_search(&b).unwrap()) as u32
-                        }
-                    })
-                })
-                .collect();
+                BlockCsr::from_rows(&quotient(groups, |m| matrix.row_columns(m), true));
+            let next_graph = Graph::from_rows(quotient(groups, |m| graph.of(m), false));
+            let coarse_slots = coarse_slots(matrix, &aggregate, &next_matrix);
             levels.push(Level {
                 aggregate,
                 member_offsets,
@@ -170,7 +139,8 @@ impl Multigrid {
                 coarse_slots,
                 smoother: vec![Mat3::ZERO; n],
                 x: vec![Vec3::ZERO; n],
-                r: vec![Vec3::ZERO; n],
+                // level 0's right-hand side is the caller's
+                r: vec![Vec3::ZERO; if levels.is_empty() { 0 } else { n }],
                 t: vec![Vec3::ZERO; n],
             });
             coarse.push(next_matrix);
@@ -182,16 +152,13 @@ impl Multigrid {
             levels,
             coarse,
             extra: vec![Sym3::ZERO; fine.rows()],
-            factor: Vec::new(),
-            coarsest_smoother: Vec::new(),
-            coarsest_x: vec![Vec3::ZERO; top],
-            coarsest_r: vec![Vec3::ZERO; top],
+            coarsest: Coarsest {
+                r: vec![Vec3::ZERO; top],
+                x: vec![Vec3::ZERO; top],
+                work: vec![0.0; 3 * top],
+                ..Coarsest::default()
+            },
         }
-    }
-
-    /// Number of levels, the coarsest included.
-    pub fn depth(&self) -> usize {
-        self.levels.len() + 1
     }
 
     /// Node counts per level, finest first.
@@ -215,22 +182,12 @@ impl Multigrid {
         }
         let top = self.coarse.last().unwrap_or(fine);
         let extra = self.coarse.is_empty().then_some(self.extra.as_slice());
-        self.factor = dense_cholesky(top, extra);
-        if self.factor.is_empty() {
+        let c = &mut self.coarsest;
+        c.factor = dense_cholesky(top, extra);
+        if c.factor.is_empty() {
             // rounding made the coarsest matrix indefinite: one smoothing sweep instead
-            self.coarsest_smoother.resize(top.rows(), Mat3::ZERO);
-            l1_smoother(top, extra, &mut self.coarsest_smoother);
-        }
-    }
-
-    /// `x = A⁻¹ b` on the coarsest level (or one smoothing sweep where its factor failed).
-    fn solve_coarsest(factor: &[Real], smoother: &[Mat3], b: &[Vec3], x: &mut [Vec3]) {
-        if factor.is_empty() {
-            for ((x, m), b) in x.iter_mut().zip(smoother).zip(b) {
-                *x = *m * *b;
-            }
-        } else {
-            cholesky_solve(factor, b, x);
+            c.smoother.resize(top.rows(), Mat3::ZERO);
+            l1_smoother(top, extra, &mut c.smoother);
         }
     }
 
@@ -238,24 +195,29 @@ impl Multigrid {
     pub fn apply(&mut self, fine: &BlockCsr, r: &[Vec3], z: &mut [Vec3]) {
         let depth = self.levels.len();
         if depth == 0 {
-            Self::solve_coarsest(&self.factor, &self.coarsest_smoother, r, z);
+            let c = &mut self.coarsest;
+            solve_coarsest(&c.factor, &c.smoother, &mut c.work, r, z);
             return;
         }
-        self.levels[0].r.copy_from_slice(r);
-        // down: smooth, restrict the residual
+        // down: smooth (the first sweep from x = 0 is x = M⁻¹ r), restrict the residual
         for l in 0..depth {
             let matrix = if l == 0 { fine } else { &self.coarse[l - 1] };
             let extra = (l == 0).then_some(self.extra.as_slice());
             let (here, below) = self.levels.split_at_mut(l + 1);
             let level = &mut here[l];
-            level.x.fill(Vec3::ZERO);
-            for _ in 0..SWEEPS {
-                sweep(matrix, extra, level);
+            let rl = if l == 0 { r } else { &level.r };
+            let (smoother, x) = (&level.smoother, &mut level.x);
+            x.par_iter_mut()
+                .zip(smoother.par_iter().zip(rl.par_iter()))
+                .with_min_len(64)
+                .for_each(|(x, (m, r))| *x = *m * *r);
+            for _ in 1..SWEEPS {
+                sweep(matrix, extra, smoother, rl, x, &mut level.t);
             }
-            residual(matrix, extra, level);
+            residual(matrix, extra, rl, x, &mut level.t);
             let next_r = match below.first_mut() {
                 Some(next) => &mut next.r,
-                None => &mut self.coarsest_r,
+                None => &mut self.coarsest.r,
             };
             let (t, offsets, members) = (&level.t, &level.member_offsets, &level.members);
             next_r.par_iter_mut().enumerate().for_each(|(c, rc)| {
@@ -265,12 +227,8 @@ impl Multigrid {
                     .fold(Vec3::ZERO, |a, b| a + b);
             });
         }
-        Self::solve_coarsest(
-            &self.factor,
-            &self.coarsest_smoother,
-            &self.coarsest_r,
-            &mut self.coarsest_x,
-        );
+        let c = &mut self.coarsest;
+        solve_coarsest(&c.factor, &c.smoother, &mut c.work, &c.r, &mut c.x);
         // up: prolong the correction, smooth
         for l in (0..depth).rev() {
             let matrix = if l == 0 { fine } else { &self.coarse[l - 1] };
@@ -279,7 +237,7 @@ impl Multigrid {
             let level = &mut here[l];
             let correction = match below.first() {
                 Some(next) => &next.x,
-                None => &self.coarsest_x,
+                None => &self.coarsest.x,
             };
             let aggregate = &level.aggregate;
             level.x.par_iter_mut().enumerate().for_each(|(k, x)| {
@@ -287,12 +245,80 @@ impl Multigrid {
                     *x += correction[aggregate[k] as usize];
                 }
             });
+            let rl = if l == 0 { r } else { &level.r };
             for _ in 0..SWEEPS {
-                sweep(matrix, extra, level);
+                sweep(
+                    matrix,
+                    extra,
+                    &level.smoother,
+                    rl,
+                    &mut level.x,
+                    &mut level.t,
+                );
             }
         }
         z.copy_from_slice(&self.levels[0].x);
     }
+}
+
+/// Next-level node → its nodes, as offsets and members, of an aggregation into `count`.
+fn members_of(aggregate: &[u32], count: usize) -> (Vec<usize>, Vec<u32>) {
+    let mut offsets = vec![0usize; count + 1];
+    for &a in aggregate.iter().filter(|a| **a != NONE) {
+        offsets[a as usize + 1] += 1;
+    }
+    for k in 0..count {
+        offsets[k + 1] += offsets[k];
+    }
+    let mut fill = offsets.clone();
+    let mut members = vec![0u32; offsets[count]];
+    for (node, &a) in aggregate.iter().enumerate().filter(|(_, a)| **a != NONE) {
+        members[fill[a as usize]] = node as u32;
+        fill[a as usize] += 1;
+    }
+    (offsets, members)
+}
+
+/// Per aggregate, the sorted aggregates its members' `neighbors` belong to (itself included
+/// with `keep_self`): the next level's matrix pattern or graph.
+fn quotient<'a>(
+    (aggregate, offsets, members): (&[u32], &[usize], &[u32]),
+    neighbors: impl Fn(usize) -> &'a [u32],
+    keep_self: bool,
+) -> Vec<Vec<u32>> {
+    (0..offsets.len() - 1)
+        .map(|c| {
+            let mut row: Vec<u32> = members[offsets[c]..offsets[c + 1]]
+                .iter()
+                .flat_map(|&m| neighbors(m as usize))
+                .map(|&k| aggregate[k as usize])
+                .filter(|&a| a != NONE && (keep_self || a as usize != c))
+                .collect();
+            if keep_self {
+                row.push(c as u32);
+            }
+            row.sort_unstable();
+            row.dedup();
+            row
+        })
+        .collect()
+}
+
+/// For each entry of `matrix`: the entry of the next level's matrix it adds to, or [`NONE`].
+fn coarse_slots(matrix: &BlockCsr, aggregate: &[u32], next: &BlockCsr) -> Vec<u32> {
+    (0..matrix.rows())
+        .flat_map(|r| {
+            let a = aggregate[r];
+            matrix.row_columns(r).iter().map(move |&c| {
+                let b = aggregate[c as usize];
+                if a == NONE || b == NONE {
+                    return NONE;
+                }
+                let row = next.row_columns(a as usize);
+                (next.offsets[a as usize] + row.binary_search(&b).unwrap()) as u32
+            })
+        })
+        .collect()
 }
 
 /// Greedy aggregation of `graph` (module docs): aggregate of each node, and their number.
@@ -352,26 +378,28 @@ fn row_product(matrix: &BlockCsr, extra: Option<&[Sym3]>, x: &[Vec3], r: usize) 
 }
 
 /// `t = r − A x`.
-fn residual(matrix: &BlockCsr, extra: Option<&[Sym3]>, level: &mut Level) {
-    let (x, r) = (&level.x, &level.r);
-    level
-        .t
-        .par_iter_mut()
+fn residual(matrix: &BlockCsr, extra: Option<&[Sym3]>, r: &[Vec3], x: &[Vec3], t: &mut [Vec3]) {
+    t.par_iter_mut()
         .enumerate()
         .with_min_len(64)
         .for_each(|(k, t)| *t = r[k] - row_product(matrix, extra, x, k));
 }
 
-/// One smoothing sweep `x ← x + M⁻¹ (r − A x)`.
-fn sweep(matrix: &BlockCsr, extra: Option<&[Sym3]>, level: &mut Level) {
-    residual(matrix, extra, level);
-    let (t, smoother) = (&level.t, &level.smoother);
-    level
-        .x
-        .par_iter_mut()
+/// One smoothing sweep `x ← x + M⁻¹ (r − A x)`, written to `t` and swapped into `x`.
+fn sweep(
+    matrix: &BlockCsr,
+    extra: Option<&[Sym3]>,
+    smoother: &[Mat3],
+    r: &[Vec3],
+    x: &mut Vec<Vec3>,
+    t: &mut Vec<Vec3>,
+) {
+    let old = &*x;
+    t.par_iter_mut()
         .enumerate()
         .with_min_len(64)
-        .for_each(|(k, x)| *x += smoother[k] * t[k]);
+        .for_each(|(k, t)| *t = old[k] + smoother[k] * (r[k] - row_product(matrix, extra, old, k)));
+    std::mem::swap(x, t);
 }
 
 /// The l1 block-Jacobi smoother `M⁻¹` (module docs).
@@ -467,25 +495,40 @@ fn dense_cholesky(matrix: &BlockCsr, extra: Option<&[Sym3]>) -> Vec<Real> {
     a
 }
 
-/// `x = (L Lᵀ)⁻¹ b` with the factor of [`dense_cholesky`].
-fn cholesky_solve(factor: &[Real], b: &[Vec3], x: &mut [Vec3]) {
-    let n = 3 * b.len();
-    let mut y: Vec<Real> = b.iter().flat_map(|v| v.to_array()).collect();
-    for i in 0..n {
-        let mut s = y[i];
-        for k in 0..i {
-            s -= factor[i * n + k] * y[k];
+/// `x = A⁻¹ b` on the coarsest level: by the factor of [`dense_cholesky`] (`work`: its
+/// `3N` scalars), or one smoothing sweep where the factor failed.
+fn solve_coarsest(
+    factor: &[Real],
+    smoother: &[Mat3],
+    work: &mut [Real],
+    b: &[Vec3],
+    x: &mut [Vec3],
+) {
+    if factor.is_empty() {
+        for ((x, m), b) in x.iter_mut().zip(smoother).zip(b) {
+            *x = *m * *b;
         }
-        y[i] = s / factor[i * n + i];
+        return;
+    }
+    let n = 3 * b.len();
+    for (w, v) in work.chunks_exact_mut(3).zip(b) {
+        w.copy_from_slice(&v.to_array());
+    }
+    for i in 0..n {
+        let mut s = work[i];
+        for k in 0..i {
+            s -= factor[i * n + k] * work[k];
+        }
+        work[i] = s / factor[i * n + i];
     }
     for i in (0..n).rev() {
-        let mut s = y[i];
+        let mut s = work[i];
         for k in i + 1..n {
-            s -= factor[k * n + i] * y[k];
+            s -= factor[k * n + i] * work[k];
         }
-        y[i] = s / factor[i * n + i];
+        work[i] = s / factor[i * n + i];
     }
-    for (v, c) in x.iter_mut().zip(y.chunks_exact(3)) {
+    for (v, c) in x.iter_mut().zip(work.chunks_exact(3)) {
         *v = Vec3::new(c[0], c[1], c[2]);
     }
 }
@@ -494,7 +537,6 @@ fn cholesky_solve(factor: &[Real], b: &[Vec3], x: &mut [Vec3]) {
 mod tests {
     use super::*;
     use crate::bench::hanging_cloth_model;
-    use crate::model::Model;
     use crate::solver::assembly::Assembly;
     use crate::solver::hessian::tests::displacement;
     use crate::solver::kernels::{newton_terms, NeighborTerms, VertexHessian};
@@ -518,10 +560,7 @@ mod tests {
     }
 
     fn hierarchy(model: &Model, assembly: &Assembly) -> Multigrid {
-        let graph = Graph {
-            offsets: model.bond_offsets.iter().map(|&o| o as usize).collect(),
-            neighbors: model.bond_neighbor.clone(),
-        };
+        let graph = Graph::of_bonds(model);
         let mut multigrid = Multigrid::new(&assembly.matrix, &graph, &model.kinematic);
         let extra = vec![Sym3::ZERO; model.vertex_count()];
         multigrid.setup(&assembly.matrix, &extra);
@@ -581,7 +620,7 @@ mod tests {
         let (model, assembly) = system(24, 1.0 / 60.0);
         let mut multigrid = hierarchy(&model, &assembly);
         let sizes = multigrid.sizes(&assembly.matrix);
-        assert!(multigrid.depth() >= 2, "levels {sizes:?}");
+        assert!(sizes.len() >= 2, "levels {sizes:?}");
         assert!(*sizes.last().unwrap() <= COARSEST, "levels {sizes:?}");
         let n = model.vertex_count();
         let (u, v) = (free_random(&model, 1), free_random(&model, 2));

@@ -3,8 +3,10 @@
 //!
 //! - Direction: preconditioned conjugate gradients on `(M + h² H) p = r`, `r = −∇G`, with `H`
 //!   the Gauss–Newton Hessian of [`super::hessian`] (PSD, so CG needs no truncation), applied
-//!   matrix-free by two gathers per CG iteration; the preconditioner is the paper's 3×3 blocks
-//!   `D_i = m_i I + h² Σ_j A_ij` (Eq. 43), inverted. Forcing term (Eisenstat–Walker):
+//!   matrix-free by two gathers per CG iteration; the preconditioner (`solver.preconditioner`)
+//!   is the paper's 3×3 blocks `D_i = m_i I + h² Σ_j A_ij` (Eq. 43), inverted, or one V-cycle
+//!   of [`super::multigrid`] on the system assembled by [`super::assembly`] once per step
+//!   (`"auto"`: the blocks until a solve has run 10 iterations). Forcing term (Eisenstat–Walker):
 //!   `‖r − (M + h² H) p‖ ≤ min(½, √(‖r‖/‖r₀‖)) ‖r‖` with `r₀` the step's first residual.
 //! - Obstacles: in the potential, as the log barrier of [`super::obstacle_barrier`] (energy,
 //!   gradient and a PSD 3×3 Hessian block per vertex, the block also in the preconditioner);
@@ -80,8 +82,8 @@ pub struct NewtonScratch {
     pub(super) friction: PairFriction,
     contact_force: Vec<Vec3>,
     contact_block: Vec<Sym3>,
-    /// `solver.preconditioner = "multigrid"`: the assembled system (also CG's product) and its
-    /// hierarchy (built on first use).
+    /// `solver.preconditioner = "multigrid"` or `"auto"`: the assembled system (also CG's
+    /// product in the iteration that assembles it) and its hierarchy (built on first use).
     assembly: Option<Assembly>,
     multigrid: Option<Multigrid>,
     /// Whether `assembly` holds this iteration's system (else CG's product is matrix-free) …
@@ -513,11 +515,7 @@ fn set_up_multigrid(
         obstacle[j].hessian * h2
     });
     let multigrid = s.multigrid.get_or_insert_with(|| {
-        let graph = Graph {
-            offsets: model.bond_offsets.iter().map(|&o| o as usize).collect(),
-            neighbors: model.bond_neighbor.clone(),
-        };
-        Multigrid::new(&assembly.matrix, &graph, &model.kinematic)
+        Multigrid::new(&assembly.matrix, &Graph::of_bonds(model), &model.kinematic)
     });
     multigrid.setup(&assembly.matrix, &s.contact_block);
     s.assembled_current = true;
