@@ -111,52 +111,74 @@ fn newton_pcg_solves_a_stiff_hanging_cloth_in_few_iterations() {
 /// step's equations, so the barrier's push stays unbalanced.
 #[test]
 fn every_ci_preset_reaches_the_tolerance_with_no_step_at_the_cap() {
+    for name in pericloth::scene::builtin::names() {
+        ci_preset_reaches_the_tolerance(name, &[]);
+    }
+}
+
+/// The same under `newton-pcg` with the multigrid preconditioner on every step (the scenes
+/// that use `newton-pcg`; `auto` switches to it only where block Jacobi's CG runs long).
+#[test]
+fn newton_ci_presets_reach_the_tolerance_under_multigrid() {
+    use pericloth::solver::SolverMethod;
+    for name in pericloth::scene::builtin::names() {
+        let scene = pericloth::scene::load(name, &[]).unwrap().scene;
+        if scene.solver.method == SolverMethod::NewtonPcg {
+            ci_preset_reaches_the_tolerance(name, &["solver.preconditioner=multigrid"]);
+        }
+    }
+}
+
+/// Runs `name` at ci quality with `sets` and asserts the test's claims above.
+fn ci_preset_reaches_the_tolerance(name: &str, sets: &[&str]) {
     use pericloth::io::read_stats;
     use pericloth::run::{run_scene, RunOptions};
     use pericloth::scene;
     use std::sync::atomic::AtomicBool;
     let count = |s: &pericloth::io::FrameStats, key: &str| s.extra[key].as_u64().unwrap();
-    for name in scene::builtin::names() {
-        let default = scene::load(name, &[]).unwrap().scene.solver;
-        let loaded = scene::load(name, &["quality=ci".to_string()]).unwrap();
-        let solver = loaded.scene.solver;
-        let in_potential = solver.method.has_obstacle_barrier();
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let default = scene::load(name, &sets).unwrap().scene.solver;
+    let with_ci: Vec<String> = std::iter::once("quality=ci".to_string())
+        .chain(sets.iter().cloned())
+        .collect();
+    let loaded = scene::load(name, &with_ci).unwrap();
+    let solver = loaded.scene.solver;
+    let in_potential = solver.method.has_obstacle_barrier();
+    assert_eq!(
+        (solver.max_iterations, solver.force_tolerance),
+        (default.max_iterations, default.force_tolerance),
+        "{name}: ci changes the cap or the tolerance"
+    );
+    let dir = std::env::temp_dir().join(format!(
+        "pericloth-step-residual-{name}-{}-{}",
+        sets.len(),
+        std::process::id()
+    ));
+    let options = RunOptions {
+        out_dir: dir.clone(),
+        ..Default::default()
+    };
+    run_scene(&loaded, &options, &AtomicBool::new(false), &mut |_, _| {})
+        .unwrap_or_else(|e| panic!("{name}: {e}"));
+    let stats = read_stats(&dir.join("stats.jsonl")).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    assert!(stats.len() > 1, "{name}");
+    for s in &stats[1..] {
         assert_eq!(
-            (solver.max_iterations, solver.force_tolerance),
-            (default.max_iterations, default.force_tolerance),
-            "{name}: ci changes the cap or the tolerance"
+            count(s, "steps_at_cap"),
+            0,
+            "{name} {sets:?}: frame {}: steps at the cap",
+            s.frame
         );
-        let dir = std::env::temp_dir().join(format!(
-            "pericloth-step-residual-{name}-{}",
-            std::process::id()
-        ));
-        let options = RunOptions {
-            out_dir: dir.clone(),
-            ..Default::default()
-        };
-        run_scene(&loaded, &options, &AtomicBool::new(false), &mut |_, _| {})
-            .unwrap_or_else(|e| panic!("{name}: {e}"));
-        let stats = read_stats(&dir.join("stats.jsonl")).unwrap();
-        let _ = std::fs::remove_dir_all(&dir);
-        assert!(stats.len() > 1, "{name}");
-        for s in &stats[1..] {
+        let without_contact = count(s, "contact_pairs") == 0 && count(s, "clamped_vertices") == 0;
+        if in_potential || without_contact {
             assert_eq!(
-                count(s, "steps_at_cap"),
+                count(s, "steps_unsolved"),
                 0,
-                "{name}: frame {}: steps at the cap",
-                s.frame
+                "{name} {sets:?}: frame {}: unsolved without self-contact (residual {})",
+                s.frame,
+                s.extra["force_residual"]
             );
-            let without_contact =
-                count(s, "contact_pairs") == 0 && count(s, "clamped_vertices") == 0;
-            if in_potential || without_contact {
-                assert_eq!(
-                    count(s, "steps_unsolved"),
-                    0,
-                    "{name}: frame {}: unsolved without self-contact (residual {})",
-                    s.frame,
-                    s.extra["force_residual"]
-                );
-            }
         }
     }
 }

@@ -65,12 +65,12 @@ pub enum SolverMethod {
 #[serde(rename_all = "kebab-case")]
 pub enum Preconditioner {
     /// The paper's 3×3 blocks `D_i` (Eq. 43), inverted: one multiply per vertex.
+    #[default]
     BlockJacobi,
     /// One V-cycle of aggregation multigrid on the assembled system (`solver::multigrid`).
     Multigrid,
     /// Block Jacobi, and multigrid for the rest of a step once a linear solve of it needs more
     /// than 10 CG iterations (cheap systems never pay for the assembly).
-    #[default]
     Auto,
 }
 
