@@ -354,8 +354,12 @@ impl Solver {
             timings += contact.timings;
         }
         let clock = Instant::now();
+        // newton-pcg: its last pass B measured this iterate unless the step moved it since
         (report.force_residual, report.mean_force_residual) =
-            self.measure_force_residual(model, state);
+            match self.newton.residual_at(&self.iterate) {
+                Some(measured) if in_potential => measured,
+                _ => self.measure_force_residual(model, state),
+            };
         timings.global += clock.elapsed().as_secs_f64();
         let inv_h = 1.0 / h;
         state
@@ -869,11 +873,10 @@ impl Solver {
                     })
             })
             .collect();
-        let free = model.kinematic.iter().filter(|k| !**k).count().max(1);
         let (worst, sum) = partial
             .iter()
             .fold((0.0, 0.0), |(w, s), &(pw, ps)| (max_or_nan(w, pw), s + ps));
-        (worst, sum / free as Real)
+        (worst, sum / free_count(model))
     }
 
     /// Pass A at the iterate: the terms the gathers read and the blocks `B_i`.
@@ -991,6 +994,11 @@ fn max_change(a: &[Vec3], b: &[Vec3]) -> Real {
                 .fold(0.0, |m, (p, q)| max_or_nan(m, (*q - *p).length()))
         })
         .reduce(|| 0.0, max_or_nan)
+}
+
+/// The number of free (not kinematic) vertices, at least 1: the mean residual's divisor.
+pub(crate) fn free_count(model: &Model) -> Real {
+    model.kinematic.iter().filter(|k| !**k).count().max(1) as Real
 }
 
 /// `max` that propagates NaN (so a non-finite update is caught in the iteration it appears).

@@ -15,7 +15,9 @@
 //! - Coarsest level: dense Cholesky of its `3N × 3N` matrix.
 //!
 //! Every kernel runs over rows of flat arrays; sums run in a fixed order (the same bits on any
-//! thread count).
+//! thread count). The setup is in double precision; the cycle reads single-precision copies of
+//! the matrices and smoothers (it is memory-bound: half the bytes per pass), so it is
+//! symmetric to single-precision rounding, which CG tolerates as a preconditioner.
 
 use super::assembly::{split_by, BlockCsr};
 use crate::math::{Mat3, Real, Sym3, Vec3};
@@ -26,6 +28,9 @@ use rayon::prelude::*;
 pub const COARSEST: usize = 100;
 /// Smoothing sweeps before and after each coarse correction.
 pub const SWEEPS: usize = 2;
+/// Fewest rows per parallel task in the cycle (512 was slower on cloth-over-ball: its second
+/// level, ~500 rows, then ran on one thread).
+const MIN_ROWS: usize = 64;
 /// A node in no aggregate.
 const NONE: u32 = u32::MAX;
 
@@ -76,8 +81,14 @@ struct Level {
     members: Vec<u32>,
     /// For each entry of this level's matrix: the entry of the next level's matrix it adds to.
     coarse_slots: Vec<u32>,
-    /// This level's smoother `M⁻¹` per node, and the vectors of the cycle.
+    /// This level's smoother `M⁻¹` per node (setup) …
     smoother: Vec<Mat3>,
+    /// … and the cycle's copies in single precision: the smoother and this level's matrix
+    /// (level 0's with the extra diagonal folded in), on the pattern of the double one. The
+    /// cycle is memory-bound: half the bytes per pass.
+    smoother32: Vec<glam::Mat3>,
+    values32: Vec<glam::Mat3>,
+    /// The vectors of the cycle.
     x: Vec<Vec3>,
     r: Vec<Vec3>,
     t: Vec<Vec3>,
@@ -138,6 +149,8 @@ impl Multigrid {
                 members,
                 coarse_slots,
                 smoother: vec![Mat3::ZERO; n],
+                smoother32: vec![glam::Mat3::ZERO; n],
+                values32: vec![glam::Mat3::ZERO; matrix.values.len()],
                 x: vec![Vec3::ZERO; n],
                 // level 0's right-hand side is the caller's
                 r: vec![Vec3::ZERO; if levels.is_empty() { 0 } else { n }],
@@ -179,6 +192,7 @@ impl Multigrid {
             let level = &mut self.levels[l];
             l1_smoother(matrix, extra, &mut level.smoother);
             galerkin(matrix, extra, level, &mut rest[0]);
+            single_precision(matrix, extra, level);
         }
         let top = self.coarse.last().unwrap_or(fine);
         let extra = self.coarse.is_empty().then_some(self.extra.as_slice());
@@ -202,37 +216,43 @@ impl Multigrid {
         // down: smooth (the first sweep from x = 0 is x = M⁻¹ r), restrict the residual
         for l in 0..depth {
             let matrix = if l == 0 { fine } else { &self.coarse[l - 1] };
-            let extra = (l == 0).then_some(self.extra.as_slice());
             let (here, below) = self.levels.split_at_mut(l + 1);
             let level = &mut here[l];
             let rl = if l == 0 { r } else { &level.r };
-            let (smoother, x) = (&level.smoother, &mut level.x);
+            let (a, smoother, x) = (
+                (matrix, &level.values32[..]),
+                &level.smoother32,
+                &mut level.x,
+            );
             x.par_iter_mut()
                 .zip(smoother.par_iter().zip(rl.par_iter()))
-                .with_min_len(64)
-                .for_each(|(x, (m, r))| *x = *m * *r);
+                .with_min_len(MIN_ROWS)
+                .for_each(|(x, (m, r))| *x = (*m * r.as_vec3()).as_dvec3());
             for _ in 1..SWEEPS {
-                sweep(matrix, extra, smoother, rl, x, &mut level.t);
+                sweep(a, smoother, rl, x, &mut level.t);
             }
-            residual(matrix, extra, rl, x, &mut level.t);
+            residual(a, rl, x, &mut level.t);
             let next_r = match below.first_mut() {
                 Some(next) => &mut next.r,
                 None => &mut self.coarsest.r,
             };
             let (t, offsets, members) = (&level.t, &level.member_offsets, &level.members);
-            next_r.par_iter_mut().enumerate().for_each(|(c, rc)| {
-                *rc = members[offsets[c]..offsets[c + 1]]
-                    .iter()
-                    .map(|&m| t[m as usize])
-                    .fold(Vec3::ZERO, |a, b| a + b);
-            });
+            next_r
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(MIN_ROWS)
+                .for_each(|(c, rc)| {
+                    *rc = members[offsets[c]..offsets[c + 1]]
+                        .iter()
+                        .map(|&m| t[m as usize])
+                        .fold(Vec3::ZERO, |a, b| a + b);
+                });
         }
         let c = &mut self.coarsest;
         solve_coarsest(&c.factor, &c.smoother, &mut c.work, &c.r, &mut c.x);
         // up: prolong the correction, smooth
         for l in (0..depth).rev() {
             let matrix = if l == 0 { fine } else { &self.coarse[l - 1] };
-            let extra = (l == 0).then_some(self.extra.as_slice());
             let (here, below) = self.levels.split_at_mut(l + 1);
             let level = &mut here[l];
             let correction = match below.first() {
@@ -240,21 +260,20 @@ impl Multigrid {
                 None => &self.coarsest.x,
             };
             let aggregate = &level.aggregate;
-            level.x.par_iter_mut().enumerate().for_each(|(k, x)| {
-                if aggregate[k] != NONE {
-                    *x += correction[aggregate[k] as usize];
-                }
-            });
+            level
+                .x
+                .par_iter_mut()
+                .enumerate()
+                .with_min_len(MIN_ROWS)
+                .for_each(|(k, x)| {
+                    if aggregate[k] != NONE {
+                        *x += correction[aggregate[k] as usize];
+                    }
+                });
             let rl = if l == 0 { r } else { &level.r };
+            let a = (matrix, &level.values32[..]);
             for _ in 0..SWEEPS {
-                sweep(
-                    matrix,
-                    extra,
-                    &level.smoother,
-                    rl,
-                    &mut level.x,
-                    &mut level.t,
-                );
+                sweep(a, &level.smoother32, rl, &mut level.x, &mut level.t);
             }
         }
         z.copy_from_slice(&self.levels[0].x);
@@ -367,39 +386,59 @@ fn aggregate(graph: &Graph, excluded: &[bool]) -> (Vec<u32>, usize) {
     (aggregate, count as usize)
 }
 
-/// `(A x)_r` of a level (`extra`: level 0's added diagonal).
+/// A level's matrix in the cycle: its pattern and its single-precision blocks.
+type Single<'a> = (&'a BlockCsr, &'a [glam::Mat3]);
+
+/// `(A x)_r` in single precision.
 #[inline]
-fn row_product(matrix: &BlockCsr, extra: Option<&[Sym3]>, x: &[Vec3], r: usize) -> Vec3 {
-    let ax = matrix.row_product(x, r);
-    match extra {
-        Some(e) => ax + e[r] * x[r],
-        None => ax,
+fn row_product((pattern, values): Single, x: &[Vec3], r: usize) -> glam::Vec3 {
+    let range = pattern.offsets[r]..pattern.offsets[r + 1];
+    let mut sum = glam::Vec3::ZERO;
+    for (&c, a) in pattern.columns[range.clone()].iter().zip(&values[range]) {
+        sum += *a * x[c as usize].as_vec3();
     }
+    sum
 }
 
 /// `t = r − A x`.
-fn residual(matrix: &BlockCsr, extra: Option<&[Sym3]>, r: &[Vec3], x: &[Vec3], t: &mut [Vec3]) {
+fn residual(a: Single, r: &[Vec3], x: &[Vec3], t: &mut [Vec3]) {
     t.par_iter_mut()
         .enumerate()
-        .with_min_len(64)
-        .for_each(|(k, t)| *t = r[k] - row_product(matrix, extra, x, k));
+        .with_min_len(MIN_ROWS)
+        .for_each(|(k, t)| *t = r[k] - row_product(a, x, k).as_dvec3());
 }
 
 /// One smoothing sweep `x ← x + M⁻¹ (r − A x)`, written to `t` and swapped into `x`.
-fn sweep(
-    matrix: &BlockCsr,
-    extra: Option<&[Sym3]>,
-    smoother: &[Mat3],
-    r: &[Vec3],
-    x: &mut Vec<Vec3>,
-    t: &mut Vec<Vec3>,
-) {
+fn sweep(a: Single, smoother: &[glam::Mat3], r: &[Vec3], x: &mut Vec<Vec3>, t: &mut Vec<Vec3>) {
     let old = &*x;
     t.par_iter_mut()
         .enumerate()
-        .with_min_len(64)
-        .for_each(|(k, t)| *t = old[k] + smoother[k] * (r[k] - row_product(matrix, extra, old, k)));
+        .with_min_len(MIN_ROWS)
+        .for_each(|(k, t)| {
+            let d = r[k].as_vec3() - row_product(a, old, k);
+            *t = old[k] + (smoother[k] * d).as_dvec3();
+        });
     std::mem::swap(x, t);
+}
+
+/// The cycle's single-precision copies of a level's smoother and matrix (`extra` folded
+/// into the diagonal blocks).
+fn single_precision(matrix: &BlockCsr, extra: Option<&[Sym3]>, level: &mut Level) {
+    level
+        .smoother32
+        .par_iter_mut()
+        .zip(level.smoother.par_iter())
+        .for_each(|(s, m)| *s = m.as_mat3());
+    let mut rows = split_by(&mut level.values32, &matrix.offsets);
+    rows.par_iter_mut().enumerate().for_each(|(r, row)| {
+        let range = matrix.offsets[r]..matrix.offsets[r + 1];
+        for (v, a) in row.iter_mut().zip(&matrix.values[range]) {
+            *v = a.as_mat3();
+        }
+        if let Some(e) = extra {
+            row[matrix.diagonal[r] - matrix.offsets[r]] += e[r].to_mat3().as_mat3();
+        }
+    });
 }
 
 /// The l1 block-Jacobi smoother `M⁻¹` (module docs).
@@ -628,8 +667,9 @@ mod tests {
         multigrid.apply(&assembly.matrix, &u, &mut bu);
         multigrid.apply(&assembly.matrix, &v, &mut bv);
         let (ubv, vbu) = (dot(&u, &bv), dot(&v, &bu));
+        // the cycle runs in single precision: symmetric to its rounding (1e-7 seen)
         assert!(
-            (ubv - vbu).abs() <= 1e-10 * ubv.abs().max(vbu.abs()),
+            (ubv - vbu).abs() <= 1e-5 * ubv.abs().max(vbu.abs()),
             "{ubv} vs {vbu}"
         );
         for seed in 3..8 {

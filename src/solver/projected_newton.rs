@@ -28,7 +28,7 @@ use super::multigrid::{Graph, Multigrid};
 use super::obstacle_barrier::{self, Lag, ObstacleTerm};
 use super::residual::relative_residual;
 use super::self_contact::{ContactBarrier, PairFriction};
-use super::{max_change, max_or_nan, residual_and_block, Solver, CHUNK};
+use super::{free_count, max_change, max_or_nan, residual_and_block, Solver, CHUNK};
 use crate::math::{Real, Sym3, Vec3};
 use crate::model::{Model, State};
 use rayon::prelude::*;
@@ -57,6 +57,9 @@ pub struct NewtonScratch {
     lag_pending: bool,
     /// The positions the current pass A was evaluated at.
     terms_at: Vec<Vec3>,
+    /// Pass B's force residual at `terms_at` (largest, mean), once it has run there: the step's
+    /// final residual when the iterate ends there (`Solver::step` skips its own measurement).
+    pub(super) residual_at_terms: Option<(Real, Real)>,
     /// The trial point's pass A.
     trial: Vec<Vec3>,
     trial_terms: Vec<NeighborTerms>,
@@ -104,6 +107,7 @@ impl NewtonScratch {
             lags: vec![Lag::default(); n],
             lag_pending: false,
             terms_at: Vec::new(),
+            residual_at_terms: None,
             trial: vec![Vec3::ZERO; n],
             trial_terms: vec![NeighborTerms::default(); n],
             trial_blocks: vec![Sym3::ZERO; n],
@@ -136,6 +140,13 @@ impl NewtonScratch {
         self.multigrid_active = false;
         self.lag_pending = true;
         self.terms_at.clear();
+        self.residual_at_terms = None;
+    }
+
+    /// Pass B's force residual (largest, mean) if the last pass B ran at `y`.
+    pub(super) fn residual_at(&self, y: &[Vec3]) -> Option<(Real, Real)> {
+        self.residual_at_terms
+            .filter(|_| self.terms_at.as_slice() == y)
     }
 }
 
@@ -249,6 +260,7 @@ impl Solver {
                 &mut s.energy,
             );
             s.terms_at.clone_from(&self.iterate);
+            s.residual_at_terms = None;
             record_contacts(&mut self.contacts, &s.obstacle);
         }
         // self-contact's barrier and friction at the iterate (zero without self-contact)
@@ -269,13 +281,14 @@ impl Solver {
         let (contact_force, contact_block) = (&s.contact_force, &s.contact_block);
         let (terms, blocks, obstacle) = (&self.neighbor_terms, &self.blocks, &s.obstacle);
         let free = Default::default();
-        let worst = s
+        // (largest, sum) per fixed chunk, summed in chunk order: the same bits on any thread count
+        let partial: Vec<(Real, Real)> = s
             .gradient
             .par_chunks_mut(CHUNK)
             .zip(s.preconditioner.par_chunks_mut(CHUNK))
             .enumerate()
             .map(|(c, (gs, ps))| {
-                let mut worst: Real = 0.0;
+                let (mut worst, mut sum): (Real, Real) = (0.0, 0.0);
                 for (k, (g, p)) in gs.iter_mut().zip(ps).enumerate() {
                     let j = c * CHUNK + k;
                     if model.kinematic[j] {
@@ -285,12 +298,17 @@ impl Solver {
                     let (r, block) = residual_and_block(model, terms, blocks, predicted, y, h2, j);
                     let o = &obstacle[j];
                     *g = r - o.gradient * h2 + contact_force[j];
-                    worst = max_or_nan(worst, relative_residual(model, &free, *g, h2, j));
+                    let rho = relative_residual(model, &free, *g, h2, j);
+                    (worst, sum) = (max_or_nan(worst, rho), sum + rho);
                     *p = (block + o.hessian * h2 + contact_block[j]).inverse();
                 }
-                worst
+                (worst, sum)
             })
-            .reduce(|| 0.0, max_or_nan);
+            .collect();
+        let (worst, sum) = partial
+            .iter()
+            .fold((0.0, 0.0), |(w, t), (pw, ps)| (max_or_nan(w, *pw), t + ps));
+        s.residual_at_terms = Some((worst, sum / free_count(model)));
         self.iteration_force_residual = worst;
         if !worst.is_finite() {
             return Real::NAN;
@@ -423,6 +441,7 @@ impl Solver {
                 std::mem::swap(&mut s.hessian, &mut s.trial_hessian);
                 std::mem::swap(&mut s.energy, &mut s.trial_energy);
                 s.terms_at.copy_from_slice(&self.iterate);
+                s.residual_at_terms = None;
                 return moved;
             }
             t *= 0.5;
@@ -533,4 +552,49 @@ fn apply_preconditioner(s: &mut NewtonScratch) {
     s.z.par_iter_mut()
         .enumerate()
         .for_each(|(j, z)| *z = dinv[j] * r[j]);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The step's reported force residual, taken from its last pass B where the iterate ended
+    /// there, is what a fresh measurement at the step's end gives (cloth landing on the ball:
+    /// obstacle barrier, friction and self-contact).
+    #[test]
+    fn the_last_pass_b_is_the_measured_step_residual() {
+        let sets = [
+            "quality=ci",
+            "solver.method=newton-pcg",
+            "membrane.transform.translate=[0.0, 0.255, 0.0]",
+        ];
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let loaded = crate::scene::load("cloth-over-ball", &sets).unwrap();
+        let built = loaded.build().unwrap();
+        let (model, mut state) = (built.model, built.state);
+        let mut solver = Solver::new(&model, loaded.scene.solver_params(), &state);
+        let mut reused = 0;
+        for _ in 0..40 {
+            let before = state.clone();
+            let report = solver.step(&model, &mut state).unwrap();
+            reused += solver.newton.residual_at(&solver.iterate).is_some() as usize;
+            let (worst, mean) = solver.measure_force_residual(&model, &before);
+            let close = |a: Real, b: Real| (a - b).abs() <= 1e-6 * a.abs().max(b.abs()) + 1e-12;
+            assert!(
+                close(report.force_residual, worst),
+                "{} vs {worst}",
+                report.force_residual
+            );
+            assert!(
+                close(report.mean_force_residual, mean),
+                "{} vs {mean}",
+                report.mean_force_residual
+            );
+        }
+        assert!(reused > 30, "pass B reused in {reused} of 40 steps");
+        assert!(
+            solver.contacts.iter().any(|c| c.obstacle != 0),
+            "no obstacle contact"
+        );
+    }
 }
