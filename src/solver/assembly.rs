@@ -16,7 +16,7 @@
 use super::hessian::{product_response, ProductInputs, VertexHessian};
 use super::kernels::{through_bond, wing_difference, NeighborTerms};
 use crate::math::{outer, Mat3, Real, Sym3, Vec3};
-use crate::model::Model;
+use crate::model::{Model, NO_VERTEX};
 use rayon::prelude::*;
 
 /// A sparse matrix of 3×3 blocks in compressed rows (columns sorted per row).
@@ -298,7 +298,19 @@ fn stencil_blocks(
                 }
             };
             let t = product_response(model, h, &neighbors[i], &inputs, i);
-            *out[column].col_mut(d) = t.neighbor.self_gradient;
+            // the unit move at the stencil vertex `u`, as `product_gather`'s second derivative
+            // of N reads it (fans' and wings' differences of v)
+            let u = if column == 0 {
+                i as u32
+            } else {
+                model.bond_neighbor[bonds.start + column - 1]
+            };
+            let unit = |k: u32| if k == u { e } else { Vec3::ZERO };
+            let fans: Vec3 = model.fan_pairs[model.fans(i)]
+                .iter()
+                .map(|&[a, b]| unit(a) - unit(b))
+                .sum();
+            *out[column].col_mut(d) = t.neighbor.self_gradient + fans.cross(t.normal_force);
             let n = &t.neighbor;
             for row in 1..s {
                 let b = model.bond_neighbor[bonds.start + row - 1] as usize;
@@ -312,8 +324,17 @@ fn stencil_blocks(
                 };
                 // as `product_gather` gathers vertex i's terms at b (through M_i and the
                 // residual r̃_ib, the normal N_i, and X_i)
+                let [plus, minus] = model.bond_wings[back];
+                let wing = |k: u32| {
+                    if k == NO_VERTEX {
+                        unit(i as u32)
+                    } else {
+                        unit(k)
+                    }
+                };
                 let gathered = through_bond(n, rest, w, dv)
                     + wing_difference(y, i, model.bond_wings[back]).cross(n.normal_gradient)
+                    + (wing(plus) - wing(minus)).cross(t.normal_force)
                     + t.residual_matrix * ((y[b] - yi) * w);
                 *out[row * s + column].col_mut(d) = gathered;
             }

@@ -8,7 +8,7 @@
 //! ```text
 //! dM_i = Σ_j ω_ij (v_j − v_i) ξ_ijᵀ + w⊥ dn_i n̄_iᵀ,   dn_i = (I − n nᵀ) dN_i / |N_i|,
 //! dN_i = Σ_fans (v_a − v_i) × (y_b − y_i) + (y_a − y_i) × (v_b − v_i)
-//! dP_i = V_i ℍ⁺_i : (dM_i K_i⁻¹)                  (ℍ⁺ = ∂²Ψ/∂F², projected to PSD)
+//! dP_i = V_i ℍ⁺_i : (dM_i K_i⁻¹)                  (ℍ⁺ = ∂²Ψ/∂F², partly clamped: below)
 //! ```
 //!
 //! and `H v = Σ_i J_iᵀ dP_i + Σ_i Σ_j ω_ij J_r,ijᵀ 2W̄ J_r,ij v` with `J_i = ∂F_i/∂y` and
@@ -21,8 +21,18 @@
 //! summed:  δP_b = −D F⁻¹ T F⁻ᵀ + D F⁻¹ dF F⁻¹ S F⁻ᵀ,  T = Σ ω (v_j − v_i) eᵀ,  S = Σ ω e eᵀ
 //! ```
 //!
-//! with `D = 2F⁻ᵀW̄`. Left out (so `H` is positive semi-definite, and exact at a stress-free
-//! configuration): the second derivative of the normal times the stress and that of `r̃`.
+//! with `D = 2F⁻ᵀW̄`. The normal's second derivative times the stress on the normal,
+//! `q_i = ∂W_i/∂n_i = w⊥ G_i n̄_i`, is kept: with `g_N = Π q/|N|` (`Π = I − n nᵀ`),
+//!
+//! ```text
+//! d g_N = Π dq/|N| − (dn (n·q) + n (dn·q))/|N| − g_N (n·dN)/|N|
+//! d(∂N_i/∂y)ᵀ g_N:  (v_k₊ − v_k₋) × g_N at each bond's wings, Σ_fans (v_a − v_b) × g_N at i
+//! ```
+//!
+//! (on a curved or stretched cloth the in-plane image of `F` is not normal to `n`, `q ≠ 0`,
+//! and leaving it out was 0.7–1.4 % of `H v` on a cloth rolled onto a cylinder; Newton on
+//! cloth-over-ball then converged linearly). Left out: the second derivative of `r̃` (a
+//! Gauss–Newton form for bending and hourglass control, ~2·10⁻⁴ of `H v` on the cylinder).
 //! Leaving out the path through `F` as well costs Newton its quadratic convergence where
 //! bending and hourglass control carry the load (10–20 % error of `H v` on a cloth draped over
 //! a ball, the cloth's corners converging linearly at ~0.65 per iteration).
@@ -31,10 +41,14 @@
 //! `F = U Σ Vᵀ`, `dF̂ = Uᵀ dF V` and `ψ_a = ∂Ψ/∂σ_a`, `∂P̂/∂F̂` splits into a 3×3 block on the
 //! diagonal entries, `∂²Ψ/∂σ_a∂σ_b`, and for each pair a < b a 2×2 block on
 //! `(dF̂_ab, dF̂_ba)` with eigenvalues `(ψ_a − ψ_b)/(σ_a − σ_b)` on `(1, 1)/√2` and
-//! `(ψ_a + ψ_b)/(σ_a + σ_b)` on `(1, −1)/√2`. Each is clamped at zero (the 3×3 block through
-//! its eigenvalues), which projects ℍ to the nearest PSD matrix.
+//! `(ψ_a + ψ_b)/(σ_a + σ_b)` on `(1, −1)/√2`. The 3×3 block (through its eigenvalues) and the
+//! `(1, 1)` modes are clamped at zero; the `(1, −1)` modes are not: they are negative under
+//! compression, where clamping them made `H v` 1–3 % wrong on a compressed or sheared cloth
+//! and Newton linear, and the step's mass term `M/h²` outweighs them on our scenes. Where it
+//! does not, CG meets a non-positive curvature and the step goes on with them clamped too
+//! ([`VertexHessian::project`], the nearest PSD ℍ).
 
-use super::kernels::{gather_bonds, NeighborTerms};
+use super::kernels::{gather_bonds, wing_difference, NeighborTerms};
 use crate::material::Material;
 use crate::math::{outer, svd::svd3, svd::Svd3, Mat3, Real, Sym3, Vec3};
 use crate::model::Model;
@@ -65,6 +79,8 @@ pub struct VertexHessian {
     pub bond_sum: Vec3,
     /// `Σ_fans (y_a − y_b)`, the wings' term of the normal's derivative.
     pub fan_difference: Vec3,
+    /// `q_i = ∂W_i/∂n_i = w⊥ G_i n̄_i`, the stress on the normal (for the normal's curvature).
+    pub normal_stress: Vec3,
 }
 
 /// What the gather of the Hessian product reads of vertex i: the gradient's terms, linearised,
@@ -75,6 +91,8 @@ pub struct ProductTerms {
     pub neighbor: NeighborTerms,
     /// `X_i`.
     pub residual_matrix: Mat3,
+    /// `∂W_i/∂N_i` of pass A, which the gather applies to the second derivative of `N_i`.
+    pub normal_force: Vec3,
 }
 
 /// Pairs of principal directions, in the order of the `Vec3` slots.
@@ -106,8 +124,10 @@ impl VertexHessian {
             };
             let difference_mode = (psi[a] + psi[b]) / (sigma[a] + sigma[b]);
             twist_sum[slot] = sum_mode.max(0.0) * volume;
+            // not clamped: negative under compression, which the step's mass term outweighs
+            // (`project_twists` clamps it where the system is not positive definite)
             twist_difference[slot] = if difference_mode.is_finite() {
-                difference_mode.max(0.0) * volume
+                difference_mode * volume
             } else {
                 0.0
             };
@@ -124,7 +144,14 @@ impl VertexHessian {
             bond_moment: Sym3::ZERO,
             bond_sum: Vec3::ZERO,
             fan_difference: Vec3::ZERO,
+            normal_stress: Vec3::ZERO,
         }
+    }
+
+    /// Clamps the pairs' `(1, −1)/√2` modes at zero, which leaves ℍ⁺ positive semi-definite
+    /// (module docs).
+    pub fn project(&mut self) {
+        self.twist_difference = self.twist_difference.max(Vec3::ZERO);
     }
 
     /// `V_i ℍ⁺ : dF` (module docs).
@@ -269,8 +296,14 @@ pub fn product_response(
     }
     let dg = dp * kinv;
     let normal_gradient = if has_normal {
+        let (n, inv) = (h.normal, h.inv_normal_length);
         let g = dg * (rest_normal * w_perp);
-        (g - h.normal * h.normal.dot(g)) * h.inv_normal_length
+        // d(Π/|N|) q = −(dn (n·q) + n (dn·q))/|N| − g_N (n·dN)/|N|: the stress on the normal
+        // through the normal's second derivative (`g_N = Π q/|N|` of pass A)
+        let (q, g_n, dn_sum) = (h.normal_stress, neighbor.normal_gradient, inputs.dn_sum);
+        let dn = (dn_sum - n * n.dot(dn_sum)) * inv;
+        let curvature = -(dn * n.dot(q) + n * dn.dot(q)) * inv - g_n * (n.dot(dn_sum) * inv);
+        (g - n * n.dot(g)) * inv + curvature
     } else {
         Vec3::ZERO
     };
@@ -285,7 +318,21 @@ pub fn product_response(
             self_gradient,
         },
         residual_matrix,
+        normal_force: if has_normal {
+            neighbor.normal_gradient
+        } else {
+            Vec3::ZERO
+        },
     }
+}
+
+/// `Σ_fans (x_a − x_b)` over vertex j's fans.
+#[inline(always)]
+pub(crate) fn fan_difference(model: &Model, x: &[Vec3], j: usize) -> Vec3 {
+    model.fan_pairs[model.fans(j)]
+        .iter()
+        .map(|&[a, b]| x[a as usize] - x[b as usize])
+        .sum()
 }
 
 /// Pass B of the Hessian product: `(∇²E v)_j` gathered over j's 1-ring from [`product_terms`].
@@ -298,15 +345,19 @@ pub fn product_gather(
     j: usize,
 ) -> Vec3 {
     let mut product = gather_bonds(model, y, v, j, &|i| &terms[i].neighbor);
+    // the second derivative of N: d(∂N_i/∂y_j)ᵀ g_N,i, the wings' (and the fans') difference of v
+    product += fan_difference(model, v, j).cross(terms[j].normal_force);
     let bonds = model.bonds(j);
-    for (&i, &w) in model.bond_neighbor[bonds.clone()]
+    for ((&i, &w), &wings) in model.bond_neighbor[bonds.clone()]
         .iter()
-        .zip(&model.bond_weight[bonds])
+        .zip(&model.bond_weight[bonds.clone()])
+        .zip(&model.bond_wings[bonds])
     {
-        let x = &terms[i as usize].residual_matrix;
-        if *x != Mat3::ZERO {
+        let t = &terms[i as usize];
+        product += wing_difference(v, i as usize, wings).cross(t.normal_force);
+        if t.residual_matrix != Mat3::ZERO {
             // ω X_i e_ij with e_ij = y_j − y_i
-            product += *x * ((y[j] - y[i as usize]) * w);
+            product += t.residual_matrix * ((y[j] - y[i as usize]) * w);
         }
     }
     product
@@ -321,11 +372,19 @@ pub(crate) mod tests {
 
     /// The Hessian product `∇²E v` of the module docs at `y`.
     pub(crate) fn product(model: &Model, y: &[Vec3], v: &[Vec3]) -> Vec<Vec3> {
+        product_with(model, y, v, false)
+    }
+
+    /// [`product`], with ℍ projected to PSD where `projected`.
+    fn product_with(model: &Model, y: &[Vec3], v: &[Vec3], projected: bool) -> Vec<Vec3> {
         let n = y.len();
         let mut hessian = vec![VertexHessian::default(); n];
         let terms: Vec<NeighborTerms> = (0..n)
             .map(|i| newton_terms(model, y, i, &mut hessian[i]).0)
             .collect();
+        if projected {
+            hessian.iter_mut().for_each(VertexHessian::project);
+        }
         let product: Vec<ProductTerms> = (0..n)
             .map(|i| product_terms(model, y, &hessian, &terms, v, i))
             .collect();
@@ -385,14 +444,24 @@ pub(crate) mod tests {
     fn check_against_finite_differences(bending: bool) {
         let (model, y) = rigidly_moved_rest(bending);
         assert_eq!(model.bending_coefficient[0] > 0.0, bending);
+        let worst = finite_difference_error(&model, &y);
+        assert!(
+            worst <= 1e-5,
+            "bending {bending}: {worst:e} of the largest entry"
+        );
+    }
+
+    /// `max_j |(H v)_j − FD_j| / max_j |FD_j|` for a random `v`, FD the central difference of
+    /// the exact gradient.
+    fn finite_difference_error(model: &Model, y: &[Vec3]) -> Real {
         let v = displacement(y.len(), 3);
-        let hv = product(&model, &y, &v);
-        let eps = 1e-6;
+        let hv = product(model, y, &v);
+        let eps = 1e-7;
         let plus: Vec<Vec3> = y.iter().zip(&v).map(|(p, d)| *p + *d * eps).collect();
         let minus: Vec<Vec3> = y.iter().zip(&v).map(|(p, d)| *p - *d * eps).collect();
         let (gp, gm) = (
-            elastic_gradient(&model, &plus),
-            elastic_gradient(&model, &minus),
+            elastic_gradient(model, &plus),
+            elastic_gradient(model, &minus),
         );
         let fd: Vec<Vec3> = gp
             .iter()
@@ -401,16 +470,44 @@ pub(crate) mod tests {
             .collect();
         let scale = fd.iter().map(|f| f.length()).fold(0.0, Real::max);
         assert!(scale > 0.0);
-        for (j, (a, b)) in hv.iter().zip(&fd).enumerate() {
-            assert!(
-                (*a - *b).length() <= 1e-5 * scale,
-                "bending {bending}, vertex {j}: {a} vs finite differences {b} (scale {scale:e})"
-            );
+        let worst = hv.iter().zip(&fd).map(|(a, b)| (*a - *b).length());
+        worst.fold(0.0, Real::max) / scale
+    }
+
+    #[test]
+    fn equals_the_exact_hessian_when_stretched_curved_compressed_or_sheared() {
+        // with the normal's second derivative and the twist modes not clamped; bending's
+        // Gauss–Newton form (r̃'s second derivative left out) is the one approximation left
+        type Shape = fn(Vec3) -> Vec3;
+        let shapes: [(&str, Shape); 4] = [
+            ("stretched on a cylinder", |p| {
+                let a = 1.05 * p.x / 0.5;
+                Vec3::new(0.5 * a.sin(), 1.05 * p.y, 0.5 * (1.0 - a.cos()))
+            }),
+            ("at rest on a cylinder", |p| {
+                let a = p.x / 0.5;
+                Vec3::new(0.5 * a.sin(), p.y, 0.5 * (1.0 - a.cos()))
+            }),
+            ("compressed", |p| Vec3::new(0.97 * p.x, 0.97 * p.y, 0.0)),
+            ("sheared", |p| Vec3::new(p.x + 0.05 * p.y, p.y, 0.0)),
+        ];
+        for bending in [false, true] {
+            let (mut model, _) = hanging_cloth_model(9, 500.0, 1.0, 0.2);
+            if !bending {
+                model.bending_coefficient.fill(0.0);
+                model.stabilization_coefficient.fill(0.0);
+            }
+            for (name, shape) in shapes {
+                let y: Vec<Vec3> = model.rest_positions.iter().map(|p| shape(*p)).collect();
+                let worst = finite_difference_error(&model, &y);
+                let limit = if bending { 2e-3 } else { 1e-6 };
+                assert!(worst <= limit, "{name}, bending {bending}: {worst:e}");
+            }
         }
     }
 
     #[test]
-    fn is_symmetric_and_positive_semidefinite_when_stretched_and_folded() {
+    fn is_symmetric_and_positive_semidefinite_once_projected_when_stretched_and_folded() {
         let (model, _) = hanging_cloth_model(7, 500.0, 1.0, 0.2);
         // stretched along x, squashed along y, and bent out of plane
         let y: Vec<Vec3> = model
@@ -432,13 +529,18 @@ pub(crate) mod tests {
                 displacement(y.len(), 2 * seed),
                 displacement(y.len(), 2 * seed + 1),
             );
-            let (hu, hv) = (product(&model, &y, &u), product(&model, &y, &v));
-            let (uhv, vhu) = (dot(&u, &hv), dot(&v, &hu));
-            assert!(
-                (uhv - vhu).abs() <= 1e-10 * (uhv.abs() + vhu.abs()),
-                "uᵀHv = {uhv:e}, vᵀHu = {vhu:e}"
-            );
-            assert!(dot(&v, &hv) >= 0.0 && dot(&u, &hu) >= 0.0);
+            for projected in [false, true] {
+                let hu = product_with(&model, &y, &u, projected);
+                let hv = product_with(&model, &y, &v, projected);
+                let (uhv, vhu) = (dot(&u, &hv), dot(&v, &hu));
+                assert!(
+                    (uhv - vhu).abs() <= 1e-10 * (uhv.abs() + vhu.abs()),
+                    "projected {projected}: uᵀHv = {uhv:e}, vᵀHu = {vhu:e}"
+                );
+            }
+            // projected: vᵀHv ≥ 0
+            let hv = product_with(&model, &y, &v, true);
+            assert!(dot(&v, &hv) >= 0.0);
         }
     }
 

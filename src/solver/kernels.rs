@@ -219,12 +219,20 @@ fn evaluate<const ENERGY: bool, const HESSIAN: bool>(
     }
     let stress = stress_m * kinv;
     // ∂W/∂n = w⊥ G n̄, then through n = N/|N|.
+    let normal_stress = stress * (rest_normal * w_perp);
     let normal_gradient = if has_normal {
-        let g = stress * (rest_normal * w_perp);
+        let g = normal_stress;
         (g - normal * normal.dot(g)) * inv_normal_length
     } else {
         Vec3::ZERO
     };
+    if HESSIAN {
+        hessian.normal_stress = if has_normal {
+            normal_stress
+        } else {
+            Vec3::ZERO
+        };
+    }
     let self_gradient =
         -(stress * model.bond_sum[i]) + direct_self + fan_difference.cross(normal_gradient);
     VertexTerms {

@@ -39,6 +39,12 @@ const MAX_CG: usize = 200;
 /// to multigrid (where the two cost the same on the built-in scenes: 10–15 block-Jacobi
 /// iterations per Newton iteration).
 const AUTO_SWITCH: usize = 10;
+/// CG's relative residual target `‖r − A x‖ ≤ η ‖r‖` far from the tolerance (with the exact
+/// Hessian the Newton iteration converges fast enough that a tight solve pays: 0.03 took the
+/// fewest CG iterations per step on cloth-over-ball among 0.003–0.03, Eisenstat–Walker's
+/// choice 2 and `min(0.5, ‖r‖/‖r₀‖)` or its square root); near it, η = 0.3 × tolerance/residual
+/// (no tighter than the last iteration needs: 25 % fewer CG iterations on the dress).
+const FORCING: Real = 0.03;
 /// Most halvings of the Newton step.
 const MAX_BACKTRACKS: usize = 20;
 /// Armijo's sufficient-decrease constant.
@@ -76,8 +82,9 @@ pub struct NewtonScratch {
     p: Vec<Vec3>,
     hp: Vec<Vec3>,
     product: Vec<ProductTerms>,
-    /// `‖r₀‖` of the step (the forcing term's scale; 0 until its first iteration).
-    initial_norm: Real,
+    /// Whether this step's twist modes are clamped (ℍ⁺ projected: [`VertexHessian::project`]),
+    /// since CG met a system that is not positive definite.
+    projected: bool,
     /// Self-contact's barrier at the iterate (`self_contact::ContactBarrier`), and its forces
     /// (`−∇`) and diagonal Hessian blocks per vertex.
     pub(super) contact: ContactBarrier,
@@ -122,7 +129,7 @@ impl NewtonScratch {
             p: vec![Vec3::ZERO; n],
             hp: vec![Vec3::ZERO; n],
             product: vec![ProductTerms::default(); n],
-            initial_norm: 0.0,
+            projected: false,
             contact: ContactBarrier::default(),
             friction: PairFriction::default(),
             contact_force: vec![Vec3::ZERO; n],
@@ -136,7 +143,7 @@ impl NewtonScratch {
 
     /// A new step: the forcing term's scale is the step's first residual.
     pub fn begin_step(&mut self) {
-        self.initial_norm = 0.0;
+        self.projected = false;
         self.multigrid_active = false;
         self.lag_pending = true;
         self.terms_at.clear();
@@ -259,6 +266,9 @@ impl Solver {
                 &mut s.hessian,
                 &mut s.energy,
             );
+            if s.projected {
+                project(&mut s.hessian);
+            }
             s.terms_at.clone_from(&self.iterate);
             s.residual_at_terms = None;
             record_contacts(&mut self.contacts, &s.obstacle);
@@ -328,60 +338,22 @@ impl Solver {
             set_up_multigrid(s, model, &self.iterate, &self.neighbor_terms, h2);
         }
         let r_norm = dot(&s.gradient, &s.gradient).sqrt();
-        if s.initial_norm == 0.0 {
-            s.initial_norm = r_norm;
-        }
-        let forcing = (r_norm / s.initial_norm).sqrt().min(0.5);
-        s.x.fill(Vec3::ZERO);
-        s.cg_residual.copy_from_slice(&s.gradient);
-        apply_preconditioner(s);
-        s.p.copy_from_slice(&s.z);
-        let mut rz = dot(&s.cg_residual, &s.z);
-        for k in 0..MAX_CG {
-            if preconditioner == Preconditioner::Auto && k == AUTO_SWITCH && !s.multigrid_active {
-                // block Jacobi runs long: multigrid for the rest of the step, CG restarted
-                // from its iterate with the new preconditioner
+        // CG; a system that is not positive definite (the twist modes' negative stiffness
+        // outweighing the mass) is solved again with ℍ projected, for the rest of the step
+        // no tighter than the tolerance needs: near it, a third of the way there
+        let eta = (0.3 * self.params.force_tolerance / worst).clamp(FORCING, 0.5);
+        while !self.conjugate_gradient(s, model, h2, eta * r_norm) && !s.projected {
+            s.projected = true;
+            project(&mut s.hessian);
+            if s.multigrid_active {
                 set_up_multigrid(s, model, &self.iterate, &self.neighbor_terms, h2);
-                apply_preconditioner(s);
-                s.p.copy_from_slice(&s.z);
-                rz = dot(&s.cg_residual, &s.z);
             }
-            self.linear_iterations += 1;
-            self.apply_newton_system(s, model, h2);
-            let curvature = dot(&s.p, &s.hp);
-            if curvature.is_nan() || curvature <= 0.0 {
-                break;
-            }
-            let a = rz / curvature;
-            let NewtonScratch {
-                x,
-                cg_residual,
-                p,
-                hp,
-                ..
-            } = s;
-            x.par_iter_mut()
-                .zip(cg_residual.par_iter_mut())
-                .zip(p.par_iter().zip(hp.par_iter()))
-                .for_each(|((x, r), (p, hp))| {
-                    *x += *p * a;
-                    *r -= *hp * a;
-                });
-            if dot(&s.cg_residual, &s.cg_residual).sqrt() <= forcing * r_norm {
-                break;
-            }
-            apply_preconditioner(s);
-            let rz_next = dot(&s.cg_residual, &s.z);
-            let beta = rz_next / rz;
-            rz = rz_next;
-            s.p.par_iter_mut()
-                .zip(s.z.par_iter())
-                .for_each(|(p, z)| *p = *z + *p * beta);
         }
         if s.x.iter().all(|d| *d == Vec3::ZERO) {
             s.x.copy_from_slice(&s.z); // no CG step taken: the preconditioned residual
         }
         // Armijo backtracking from the largest step that keeps the barrier gaps
+        let predicted = &self.predicted;
         let g0 = potential(model, predicted, &self.iterate, &s.energy, &s.obstacle, h2)
             + s.contact.energy
             + friction_energy;
@@ -439,6 +411,9 @@ impl Solver {
                 std::mem::swap(&mut self.neighbor_terms, &mut s.trial_terms);
                 std::mem::swap(&mut self.blocks, &mut s.trial_blocks);
                 std::mem::swap(&mut s.hessian, &mut s.trial_hessian);
+                if s.projected {
+                    project(&mut s.hessian);
+                }
                 std::mem::swap(&mut s.energy, &mut s.trial_energy);
                 s.terms_at.copy_from_slice(&self.iterate);
                 s.residual_at_terms = None;
@@ -447,6 +422,69 @@ impl Solver {
             t *= 0.5;
         }
         0.0
+    }
+
+    /// Preconditioned CG on `(M + h² H) x = r` from `x = 0` until `‖r − A x‖ ≤ target`;
+    /// false where it met a direction of non-positive curvature or a preconditioner that is
+    /// not positive (`x` then holds the iterate reached, a descent direction).
+    fn conjugate_gradient(
+        &mut self,
+        s: &mut NewtonScratch,
+        model: &Model,
+        h2: Real,
+        target: Real,
+    ) -> bool {
+        let preconditioner = self.params.preconditioner;
+        s.x.fill(Vec3::ZERO);
+        s.cg_residual.copy_from_slice(&s.gradient);
+        apply_preconditioner(s);
+        s.p.copy_from_slice(&s.z);
+        let mut rz = dot(&s.cg_residual, &s.z);
+        for k in 0..MAX_CG {
+            if preconditioner == Preconditioner::Auto && k == AUTO_SWITCH && !s.multigrid_active {
+                // block Jacobi runs long: multigrid for the rest of the step, CG restarted
+                // from its iterate with the new preconditioner
+                set_up_multigrid(s, model, &self.iterate, &self.neighbor_terms, h2);
+                apply_preconditioner(s);
+                s.p.copy_from_slice(&s.z);
+                rz = dot(&s.cg_residual, &s.z);
+            }
+            if rz.is_nan() || rz <= 0.0 {
+                return false;
+            }
+            self.linear_iterations += 1;
+            self.apply_newton_system(s, model, h2);
+            let curvature = dot(&s.p, &s.hp);
+            if curvature.is_nan() || curvature <= 0.0 {
+                return false;
+            }
+            let a = rz / curvature;
+            let NewtonScratch {
+                x,
+                cg_residual,
+                p,
+                hp,
+                ..
+            } = s;
+            x.par_iter_mut()
+                .zip(cg_residual.par_iter_mut())
+                .zip(p.par_iter().zip(hp.par_iter()))
+                .for_each(|((x, r), (p, hp))| {
+                    *x += *p * a;
+                    *r -= *hp * a;
+                });
+            if dot(&s.cg_residual, &s.cg_residual).sqrt() <= target {
+                return true;
+            }
+            apply_preconditioner(s);
+            let rz_next = dot(&s.cg_residual, &s.z);
+            let beta = rz_next / rz;
+            rz = rz_next;
+            s.p.par_iter_mut()
+                .zip(s.z.par_iter())
+                .for_each(|(p, z)| *p = *z + *p * beta);
+        }
+        true
     }
 
     /// `hp = (M + h² (H + H_obstacles)) p` (kinematic rows zero).
@@ -541,6 +579,11 @@ fn set_up_multigrid(
     s.multigrid_active = true;
 }
 
+/// ℍ⁺ projected to PSD at every vertex ([`VertexHessian::project`]).
+fn project(hessian: &mut [VertexHessian]) {
+    hessian.par_iter_mut().for_each(VertexHessian::project);
+}
+
 /// `z = B r`: one multigrid cycle, or `D⁻¹ r`.
 fn apply_preconditioner(s: &mut NewtonScratch) {
     let multigrid = s.multigrid.as_mut().filter(|_| s.multigrid_active);
@@ -557,6 +600,40 @@ fn apply_preconditioner(s: &mut NewtonScratch) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A cloth squashed to half its size with a 1 s step, where the mass term no longer
+    /// outweighs the twist modes' negative stiffness: CG meets it, and the step goes on with ℍ projected and is
+    /// still solved (slowly: ~180 Newton iterations, as every step was before the twist modes
+    /// were kept).
+    #[test]
+    fn a_system_that_is_not_positive_definite_is_solved_projected() {
+        let sets = [
+            "quality=ci",
+            "solver.method=newton-pcg",
+            "solver.time_step=1.0",
+            "solver.max_iterations=400",
+        ];
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let loaded = crate::scene::load("hanging-cloth", &sets).unwrap();
+        let built = loaded.build().unwrap();
+        let (model, mut state) = (built.model, built.state);
+        let centre = model.rest_positions.iter().sum::<Vec3>() / model.vertex_count() as Real;
+        for (j, p) in state.positions.iter_mut().enumerate() {
+            if !model.kinematic[j] {
+                *p = centre + (*p - centre) * 0.5;
+            }
+        }
+        let mut solver = Solver::new(&model, loaded.scene.solver_params(), &state);
+        let report = solver.step(&model, &mut state).unwrap();
+        assert!(
+            solver.newton.projected,
+            "the system stayed positive definite"
+        );
+        assert!(
+            report.force_residual <= solver.params.force_tolerance,
+            "{report:?}"
+        );
+    }
 
     /// The step's reported force residual, taken from its last pass B where the iterate ended
     /// there, is what a fresh measurement at the step's end gives (cloth landing on the ball:
