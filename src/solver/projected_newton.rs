@@ -600,30 +600,36 @@ fn apply_preconditioner(s: &mut NewtonScratch) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::solver::SolverParams;
+
+    /// Built-in `scene` at its ci preset under `newton-pcg`, with `sets`.
+    fn newton_scene(scene: &str, sets: &[&str]) -> (Model, State, SolverParams) {
+        let mut all = vec![
+            "quality=ci".to_string(),
+            "solver.method=newton-pcg".to_string(),
+        ];
+        all.extend(sets.iter().map(|s| s.to_string()));
+        let loaded = crate::scene::load(scene, &all).unwrap();
+        let built = loaded.build().unwrap();
+        (built.model, built.state, loaded.scene.solver_params())
+    }
 
     /// A cloth squashed to half its size with a 1 s step, where the mass term no longer
-    /// outweighs the twist modes' negative stiffness: CG meets it, and the step goes on with ℍ projected and is
-    /// still solved (slowly: ~180 Newton iterations, as every step was before the twist modes
-    /// were kept).
+    /// outweighs the twist modes' negative stiffness: CG meets it, and the step goes on with ℍ
+    /// projected and is still solved (slowly: ~180 Newton iterations).
     #[test]
     fn a_system_that_is_not_positive_definite_is_solved_projected() {
-        let sets = [
-            "quality=ci",
-            "solver.method=newton-pcg",
-            "solver.time_step=1.0",
-            "solver.max_iterations=400",
-        ];
-        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        let loaded = crate::scene::load("hanging-cloth", &sets).unwrap();
-        let built = loaded.build().unwrap();
-        let (model, mut state) = (built.model, built.state);
+        let (model, mut state, params) = newton_scene(
+            "hanging-cloth",
+            &["solver.time_step=1.0", "solver.max_iterations=400"],
+        );
         let centre = model.rest_positions.iter().sum::<Vec3>() / model.vertex_count() as Real;
         for (j, p) in state.positions.iter_mut().enumerate() {
             if !model.kinematic[j] {
                 *p = centre + (*p - centre) * 0.5;
             }
         }
-        let mut solver = Solver::new(&model, loaded.scene.solver_params(), &state);
+        let mut solver = Solver::new(&model, params, &state);
         let report = solver.step(&model, &mut state).unwrap();
         assert!(
             solver.newton.projected,
@@ -640,16 +646,11 @@ mod tests {
     /// obstacle barrier, friction and self-contact).
     #[test]
     fn the_last_pass_b_is_the_measured_step_residual() {
-        let sets = [
-            "quality=ci",
-            "solver.method=newton-pcg",
-            "membrane.transform.translate=[0.0, 0.255, 0.0]",
-        ];
-        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
-        let loaded = crate::scene::load("cloth-over-ball", &sets).unwrap();
-        let built = loaded.build().unwrap();
-        let (model, mut state) = (built.model, built.state);
-        let mut solver = Solver::new(&model, loaded.scene.solver_params(), &state);
+        let (model, mut state, params) = newton_scene(
+            "cloth-over-ball",
+            &["membrane.transform.translate=[0.0, 0.255, 0.0]"],
+        );
+        let mut solver = Solver::new(&model, params, &state);
         let mut reused = 0;
         for _ in 0..40 {
             let before = state.clone();
