@@ -2,6 +2,7 @@
 //! so that `pericloth run --resume DIR` continues a stopped run from its last frame with
 //! everything the next step needs: the [`State`](crate::model::State) (positions, velocities,
 //! time), the frame index, and the solver's [`PersistentState`] (descent α, Chebyshev ρ,
+//! `newton-pcg`'s previous velocities,
 //! self-contact's broad phase, certified configuration and distance bounds). All floats are
 //! stored as their IEEE-754 bits, so the resumed frames match an uninterrupted run bit for bit.
 //!
@@ -18,7 +19,9 @@
 //! Payload: scene hash (u64, [`scene_hash`] of the resolved scene), frame, target frames,
 //! mesh format (u8), certify (u8), strings (u64 length + UTF-8) for the scene's base
 //! directory, the pericloth version and git commit that wrote it; time (f64); vertex count,
-//! positions and velocities (3 × f64 each); descent α, Chebyshev ρ; self-contact flag (u8) and
+//! positions and velocities (3 × f64 each); descent α, Chebyshev ρ; previous-velocities flag
+//! (u8) and when set `newton-pcg`'s velocities at the last step's start (3 × f64 per vertex);
+//! self-contact flag (u8) and
 //! when set: query boxes (6 × f64 per vertex), the membrane count and per membrane the mean
 //! its boxes are relative to (3 × f64), the frame budget (f64), pair count and per pair
 //! kind (u8), 4 vertices (u32), thickness, support, separation, friction, weight (f64),
@@ -42,7 +45,7 @@ use std::path::{Path, PathBuf};
 /// File name of the checkpoint inside an output directory.
 pub const CHECKPOINT_FILE_NAME: &str = "checkpoint.bin";
 /// The checkpoint format this program writes and reads.
-pub const FORMAT_VERSION: u32 = 2;
+pub const FORMAT_VERSION: u32 = 3;
 const MAGIC: &[u8; 8] = b"PERICKPT";
 const HEADER_LEN: usize = 8 + 4 + 8;
 
@@ -155,6 +158,8 @@ pub fn encode(c: &Checkpoint) -> Vec<u8> {
     p.vec3s(&c.velocities);
     p.f64(c.solver.descent_step);
     p.f64(c.solver.chebyshev_rho);
+    p.u8(u8::from(!c.solver.previous_velocities.is_empty()));
+    p.vec3s(&c.solver.previous_velocities);
     match &c.solver.self_contact {
         None => p.u8(0),
         Some(s) => {
@@ -327,6 +332,14 @@ pub fn decode(bytes: &[u8]) -> std::result::Result<Checkpoint, String> {
     }
     let descent_step = r.f64("descent step")?;
     let chebyshev_rho = r.f64("Chebyshev rho")?;
+    let previous_velocities = match r.u8("previous-velocities flag")? {
+        0 => Vec::new(),
+        1 => r.vec3s(n, "previous velocities")?,
+        other => return Err(format!("unknown previous-velocities flag {other}")),
+    };
+    if let Some(j) = previous_velocities.iter().position(|v| !v.is_finite()) {
+        return Err(format!("the previous velocity of vertex {j} is not finite"));
+    }
     let self_contact = match r.u8("self-contact flag")? {
         0 => None,
         1 => {
@@ -400,6 +413,7 @@ pub fn decode(bytes: &[u8]) -> std::result::Result<Checkpoint, String> {
         solver: PersistentState {
             descent_step,
             chebyshev_rho,
+            previous_velocities,
             self_contact,
         },
     })
@@ -457,6 +471,7 @@ mod tests {
             solver: PersistentState {
                 descent_step: 0.7,
                 chebyshev_rho: 0.95,
+                previous_velocities: positions.iter().map(|p| *p * 0.5).collect(),
                 self_contact: self_contact.then(|| SelfContactState {
                     boxes: positions
                         .iter()
@@ -512,8 +527,9 @@ mod tests {
             b[i] ^= 0x5a;
             assert!(decode(&b).is_err(), "byte {i} altered");
         }
-        // another format version (version 1 had one query mean for all membranes)
-        for version in [1u8, 3] {
+        // another format version (version 1 had one query mean for all membranes, version 2
+        // no previous velocities)
+        for version in [1u8, 2, 4] {
             let mut other = bytes.clone();
             other[8] = version;
             assert!(decode(&other)

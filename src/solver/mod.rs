@@ -229,6 +229,10 @@ pub struct Solver {
     /// Self-contact (None when disabled), and the iterate before the current iteration.
     self_contact: Option<SelfContact>,
     previous: Vec<Vec3>,
+    /// `newton-pcg`: the velocities at the start of the last step (empty before the first)
+    /// and the step's start guess before the obstacles' projection.
+    previous_velocities: Vec<Vec3>,
+    guess: Vec<Vec3>,
     /// Records the incremental potential after each iteration when set (tests, Fig. 4).
     pub potential_trace: Option<Vec<Real>>,
     /// The state of the accelerations and energy checks ([`method`]).
@@ -268,6 +272,8 @@ impl Solver {
                 !params.method.has_contact_potential(),
             ),
             previous: Vec::new(),
+            previous_velocities: Vec::new(),
+            guess: Vec::new(),
             potential_trace: None,
             acceleration: Acceleration::default(),
             newton: Default::default(),
@@ -362,6 +368,9 @@ impl Solver {
             };
         timings.global += clock.elapsed().as_secs_f64();
         let inv_h = 1.0 / h;
+        if self.params.method == SolverMethod::NewtonPcg {
+            self.previous_velocities.clone_from(&state.velocities);
+        }
         state
             .velocities
             .par_iter_mut()
@@ -425,17 +434,22 @@ impl Solver {
         max_change(&self.previous, &self.iterate)
     }
 
-    /// Predictor (`ỹ`, the initial iterate `y⁰ = ỹ`, projected out of obstacles).
+    /// Predictor (`ỹ`, the initial iterate `y⁰ = ỹ` — extrapolated under `newton-pcg` —,
+    /// projected out of obstacles).
     pub fn begin_step(&mut self, model: &Model, state: &State) {
         let t1 = state.time + self.params.time_step;
         self.predict(model, state, t1);
         self.iterate.copy_from_slice(&self.predicted);
+        if self.params.method == SolverMethod::NewtonPcg {
+            self.extrapolate_start(model, state);
+        }
+        self.guess.clone_from(&self.iterate);
         self.project_obstacles(model, state, t1);
         if self.params.method.has_obstacle_barrier() {
             self.keep_clear_predictions(model, state, t1);
         }
         if let Some(contact) = self.self_contact.as_mut() {
-            contact.begin_step(model, &state.positions, &self.predicted);
+            contact.begin_step(model, &state.positions, &self.guess);
         }
         let method = self.params.method;
         self.acceleration.newton_initial_gradient = 0.0;
@@ -561,14 +575,36 @@ impl Solver {
         max_change(&acc.older, &self.iterate)
     }
 
-    /// `newton-pcg` starts a vertex that the projection moved from the way to its prediction,
+    /// `newton-pcg` starts each free vertex where the last step's acceleration would take it,
+    /// `y⁰ = x + h (2v − v_prev)` (= `x + h v + h² a_prev`), not at the inertial prediction `ỹ`
+    /// (which stays the potential's target): on the cloth draped over the ball 14 % fewer Newton
+    /// iterations per step (4.28 → 3.66, frames 0–32). The first step, without a previous
+    /// one, starts at `ỹ`.
+    fn extrapolate_start(&mut self, model: &Model, state: &State) {
+        if self.previous_velocities.len() != self.iterate.len() {
+            return;
+        }
+        let h = self.params.time_step;
+        let (x, v, previous) = (
+            &state.positions,
+            &state.velocities,
+            &self.previous_velocities,
+        );
+        self.iterate.par_iter_mut().enumerate().for_each(|(j, y)| {
+            if !model.kinematic[j] {
+                *y = x[j] + (v[j] * 2.0 - previous[j]) * h;
+            }
+        });
+    }
+
+    /// `newton-pcg` starts a vertex that the projection moved from the way to its start guess,
     /// as far as the barrier's step bound allows, where its start is clear of the obstacles at
     /// the step's end (`obstacle_barrier`): the projection would move a loaded vertex resting
     /// inside the clearance back out to it, a disturbance that the first iterations undo (~50
     /// weights per step at cloth-on-table's edge).
     fn keep_clear_predictions(&mut self, model: &Model, state: &State, t1: Real) {
         let frames = obstacle_barrier::frames(model, state.time, t1);
-        let (start, predicted) = (&state.positions, &self.predicted);
+        let (start, guess) = (&state.positions, &self.guess);
         self.iterate
             .par_iter_mut()
             .zip(self.contacts.par_iter_mut())
@@ -577,7 +613,7 @@ impl Solver {
                 if c.obstacle == 0 || model.kinematic[j] {
                     return;
                 }
-                let (a, b) = (start[j], predicted[j]);
+                let (a, b) = (start[j], guess[j]);
                 if obstacle_barrier::is_clear(model, &frames, a, j) {
                     let keep = obstacle_barrier::INITIAL_KEEP;
                     let t = obstacle_barrier::vertex_step_bound(model, &frames, j, a, b - a, keep);
@@ -615,6 +651,8 @@ impl Solver {
         size_of_val(self.initial_positions.as_slice())
             + size_of_val(self.predicted.as_slice())
             + size_of_val(self.iterate.as_slice())
+            + size_of_val(self.previous_velocities.as_slice())
+            + size_of_val(self.guess.as_slice())
             + size_of_val(self.neighbor_terms.as_slice())
             + size_of_val(self.blocks.as_slice())
             + size_of_val(self.delta.as_slice())

@@ -11,7 +11,7 @@
 
 use super::self_contact::SelfContactState;
 use super::Solver;
-use crate::math::Real;
+use crate::math::{Real, Vec3};
 
 /// The solver's state across steps (module docs).
 #[derive(Clone, Debug, Default, PartialEq)]
@@ -21,6 +21,9 @@ pub struct PersistentState {
     /// Chebyshev's ρ as it stands (today reset to `solver.chebyshev_rho` at every step start;
     /// kept so that a checkpoint stays complete if it is ever carried over).
     pub chebyshev_rho: Real,
+    /// `newton-pcg`'s velocities at the start of the last step, which its start guess
+    /// extrapolates from (empty before the first step and under other methods).
+    pub previous_velocities: Vec<Vec3>,
     /// Self-contact's broad phase, certified configuration and distance bounds (None when
     /// self-contact is off).
     pub self_contact: Option<SelfContactState>,
@@ -32,6 +35,7 @@ impl Solver {
         PersistentState {
             descent_step: self.acceleration.alpha,
             chebyshev_rho: self.acceleration.rho,
+            previous_velocities: self.previous_velocities.clone(),
             self_contact: self.self_contact.as_ref().map(|c| c.persistent_state()),
         }
     }
@@ -40,6 +44,12 @@ impl Solver {
     /// Refuses, changing nothing, one that does not fit (self-contact on in one and off in the
     /// other, other sizes).
     pub fn restore_persistent_state(&mut self, state: PersistentState) -> Result<(), String> {
+        let (saved, n) = (state.previous_velocities.len(), self.iterate.len());
+        if saved != 0 && saved != n {
+            return Err(format!(
+                "the saved state has previous velocities of {saved} vertices, the model {n}"
+            ));
+        }
         match (self.self_contact.as_mut(), state.self_contact) {
             (Some(contact), Some(saved)) => contact.restore_persistent_state(saved)?,
             (None, None) => {}
@@ -52,6 +62,7 @@ impl Solver {
         }
         self.acceleration.alpha = state.descent_step;
         self.acceleration.rho = state.chebyshev_rho;
+        self.previous_velocities = state.previous_velocities;
         Ok(())
     }
 }
