@@ -310,7 +310,8 @@ fn stencil_blocks(
                 .iter()
                 .map(|&[a, b]| unit(a) - unit(b))
                 .sum();
-            *out[column].col_mut(d) = t.neighbor.self_gradient + fans.cross(t.normal_force);
+            let g_n = neighbors[i].normal_gradient; // pass A's ∂W_i/∂N_i
+            *out[column].col_mut(d) = t.neighbor.self_gradient + fans.cross(g_n);
             let n = &t.neighbor;
             for row in 1..s {
                 let b = model.bond_neighbor[bonds.start + row - 1] as usize;
@@ -334,7 +335,7 @@ fn stencil_blocks(
                 };
                 let gathered = through_bond(n, rest, w, dv)
                     + wing_difference(y, i, model.bond_wings[back]).cross(n.normal_gradient)
-                    + (wing(plus) - wing(minus)).cross(t.normal_force)
+                    + (wing(plus) - wing(minus)).cross(g_n)
                     + t.residual_matrix * ((y[b] - yi) * w);
                 *out[row * s + column].col_mut(d) = gathered;
             }

@@ -91,8 +91,6 @@ pub struct ProductTerms {
     pub neighbor: NeighborTerms,
     /// `X_i`.
     pub residual_matrix: Mat3,
-    /// `∂W_i/∂N_i` of pass A, which the gather applies to the second derivative of `N_i`.
-    pub normal_force: Vec3,
 }
 
 /// Pairs of principal directions, in the order of the `Vec3` slots.
@@ -125,7 +123,7 @@ impl VertexHessian {
             let difference_mode = (psi[a] + psi[b]) / (sigma[a] + sigma[b]);
             twist_sum[slot] = sum_mode.max(0.0) * volume;
             // not clamped: negative under compression, which the step's mass term outweighs
-            // (`project_twists` clamps it where the system is not positive definite)
+            // (`VertexHessian::project` clamps it where the system is not positive definite)
             twist_difference[slot] = if difference_mode.is_finite() {
                 difference_mode * volume
             } else {
@@ -318,11 +316,6 @@ pub fn product_response(
             self_gradient,
         },
         residual_matrix,
-        normal_force: if has_normal {
-            neighbor.normal_gradient
-        } else {
-            Vec3::ZERO
-        },
     }
 }
 
@@ -335,29 +328,32 @@ pub(crate) fn fan_difference(model: &Model, x: &[Vec3], j: usize) -> Vec3 {
         .sum()
 }
 
-/// Pass B of the Hessian product: `(∇²E v)_j` gathered over j's 1-ring from [`product_terms`].
+/// Pass B of the Hessian product: `(∇²E v)_j` gathered over j's 1-ring from [`product_terms`]
+/// and pass A's `neighbors` (whose `∂W_i/∂N_i` meets the second derivative of `N_i`).
 #[inline]
 pub fn product_gather(
     model: &Model,
     y: &[Vec3],
+    neighbors: &[NeighborTerms],
     terms: &[ProductTerms],
     v: &[Vec3],
     j: usize,
 ) -> Vec3 {
     let mut product = gather_bonds(model, y, v, j, &|i| &terms[i].neighbor);
     // the second derivative of N: d(∂N_i/∂y_j)ᵀ g_N,i, the wings' (and the fans') difference of v
-    product += fan_difference(model, v, j).cross(terms[j].normal_force);
+    product += fan_difference(model, v, j).cross(neighbors[j].normal_gradient);
     let bonds = model.bonds(j);
     for ((&i, &w), &wings) in model.bond_neighbor[bonds.clone()]
         .iter()
         .zip(&model.bond_weight[bonds.clone()])
         .zip(&model.bond_wings[bonds])
     {
-        let t = &terms[i as usize];
-        product += wing_difference(v, i as usize, wings).cross(t.normal_force);
-        if t.residual_matrix != Mat3::ZERO {
+        let i = i as usize;
+        product += wing_difference(v, i, wings).cross(neighbors[i].normal_gradient);
+        let x = &terms[i].residual_matrix;
+        if *x != Mat3::ZERO {
             // ω X_i e_ij with e_ij = y_j − y_i
-            product += t.residual_matrix * ((y[j] - y[i as usize]) * w);
+            product += *x * ((y[j] - y[i]) * w);
         }
     }
     product
@@ -389,7 +385,7 @@ pub(crate) mod tests {
             .map(|i| product_terms(model, y, &hessian, &terms, v, i))
             .collect();
         (0..n)
-            .map(|j| product_gather(model, y, &product, v, j))
+            .map(|j| product_gather(model, y, &terms, &product, v, j))
             .collect()
     }
 

@@ -221,8 +221,7 @@ fn evaluate<const ENERGY: bool, const HESSIAN: bool>(
     // ∂W/∂n = w⊥ G n̄, then through n = N/|N|.
     let normal_stress = stress * (rest_normal * w_perp);
     let normal_gradient = if has_normal {
-        let g = normal_stress;
-        (g - normal * normal.dot(g)) * inv_normal_length
+        (normal_stress - normal * normal.dot(normal_stress)) * inv_normal_length
     } else {
         Vec3::ZERO
     };

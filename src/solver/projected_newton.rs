@@ -141,7 +141,7 @@ impl NewtonScratch {
         };
     }
 
-    /// A new step: the forcing term's scale is the step's first residual.
+    /// A new step: friction to lag, nothing assembled or projected yet.
     pub fn begin_step(&mut self) {
         self.projected = false;
         self.multigrid_active = false;
@@ -338,9 +338,10 @@ impl Solver {
             set_up_multigrid(s, model, &self.iterate, &self.neighbor_terms, h2);
         }
         let r_norm = dot(&s.gradient, &s.gradient).sqrt();
-        // CG; a system that is not positive definite (the twist modes' negative stiffness
-        // outweighing the mass) is solved again with ℍ projected, for the rest of the step
-        // no tighter than the tolerance needs: near it, a third of the way there
+        // CG to the forcing term, no tighter than the tolerance needs (near it, a third of the
+        // way there); a system that is not positive definite (the twist modes' negative
+        // stiffness outweighing the mass) is solved again with ℍ projected, for the rest of
+        // the step
         let eta = (0.3 * self.params.force_tolerance / worst).clamp(FORCING, 0.5);
         while !self.conjugate_gradient(s, model, h2, eta * r_norm) && !s.projected {
             s.projected = true;
@@ -514,7 +515,8 @@ impl Solver {
                     continue;
                 }
                 *hp = p[j] * model.masses[j]
-                    + (product_gather(model, y, product, p, j) + obstacle[j].hessian * p[j]) * h2;
+                    + (product_gather(model, y, terms, product, p, j) + obstacle[j].hessian * p[j])
+                        * h2;
             }
         });
         s.contact.add_product(model, &s.p, &mut s.hp);
