@@ -185,7 +185,7 @@ pub fn time_passes(vertices: usize, repeats: usize) -> PassTimings {
     let mut y1 = y.clone();
     let product = time(&mut || {
         for j in 0..n {
-            let p = kernels::system_product_split(&model, &blocks, &delta, h2, j);
+            let p = kernels::system_product_split(&model, &model.masses, &blocks, &delta, h2, j);
             y1[j] = y[j] + delta[j] * step_length_of(delta[j], residual[j], p);
         }
     });

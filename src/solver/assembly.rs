@@ -187,10 +187,13 @@ impl Assembly {
     }
 
     /// Fills `matrix` with `A = M + h² H + diagonal(j)` at `y` (pass A's `hessian` and
-    /// `neighbors` at `y`); kinematic rows and columns are those of the identity.
+    /// `neighbors` at `y`; `M` the inertia weights, [`super::attachment`]); kinematic rows and
+    /// columns are those of the identity.
+    #[allow(clippy::too_many_arguments)]
     pub fn assemble(
         &mut self,
         model: &Model,
+        inertia: &[Real],
         y: &[Vec3],
         hessian: &[VertexHessian],
         neighbors: &[NeighborTerms],
@@ -231,7 +234,7 @@ impl Assembly {
                     *a * h2
                 };
             }
-            row[d] += Mat3::from_diagonal(Vec3::splat(model.masses[r])) + diagonal(r).to_mat3();
+            row[d] += Mat3::from_diagonal(Vec3::splat(inertia[r])) + diagonal(r).to_mat3();
         });
     }
 }
@@ -376,7 +379,7 @@ mod tests {
                 .collect();
             let (h2, extra) = (1e-4, |j: usize| Sym3::from_scale(0.01 * j as Real));
             let mut assembly = Assembly::new(&model);
-            assembly.assemble(&model, &y, &hessian, &terms, h2, extra);
+            assembly.assemble(&model, &model.masses, &y, &hessian, &terms, h2, extra);
             // kinematic vertices do not move (CG's p is zero there)
             let mut v = displacement(n, 3);
             for (v, _) in v.iter_mut().zip(&model.kinematic).filter(|(_, k)| **k) {

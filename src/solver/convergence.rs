@@ -71,6 +71,7 @@ impl Solver {
         let mut trace = ConvergenceTrace {
             potential: vec![incremental_potential(
                 model,
+                &self.inertia,
                 &self.predicted,
                 &self.iterate,
                 h,
@@ -92,7 +93,7 @@ impl Solver {
             }
             trace.moved.push(moved);
             trace.seconds.push(elapsed);
-            let g = incremental_potential(model, &self.predicted, &self.iterate, h);
+            let g = incremental_potential(model, &self.inertia, &self.predicted, &self.iterate, h);
             trace.potential.push(g);
         }
         trace.positions = self.iterate.clone();

@@ -358,24 +358,27 @@ pub fn system_product(
     h2: Real,
     j: usize,
 ) -> Vec3 {
-    system_product_with(model, |i| terms[i].block, delta, h2, j)
+    system_product_with(model, &model.masses, |i| terms[i].block, delta, h2, j)
 }
 
-/// [`system_product`] over the solver's array of blocks `B_i`.
+/// [`system_product`] over the solver's array of blocks `B_i`, with the step's inertia weights
+/// `m_j` ([`super::attachment`]).
 #[inline]
 pub fn system_product_split(
     model: &Model,
+    inertia: &[Real],
     blocks: &[Sym3],
     delta: &[Vec3],
     h2: Real,
     j: usize,
 ) -> Vec3 {
-    system_product_with(model, |i| blocks[i], delta, h2, j)
+    system_product_with(model, inertia, |i| blocks[i], delta, h2, j)
 }
 
 #[inline(always)]
 fn system_product_with(
     model: &Model,
+    inertia: &[Real],
     block: impl Fn(usize) -> Sym3,
     delta: &[Vec3],
     h2: Real,
@@ -394,5 +397,5 @@ fn system_product_with(
         delta_sum += di;
     }
     sum += block(j) * (dj * valence - delta_sum);
-    dj * model.masses[j] + sum * h2
+    dj * inertia[j] + sum * h2
 }

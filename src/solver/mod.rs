@@ -24,6 +24,7 @@
 //! and costs one more 1-ring gather, no global reduction.
 
 pub mod assembly;
+pub mod attachment;
 pub mod convergence;
 pub mod fixed_point;
 pub mod hessian;
@@ -246,6 +247,10 @@ pub struct Solver {
     iteration_force_residual: Real,
     /// Per-vertex residual `r` of the final measurement.
     final_residual: Vec<Vec3>,
+    /// Springs to targets for the coming steps ([`attachment`]).
+    attachments: Vec<attachment::Attachment>,
+    /// The step's inertia weights `m'_i`: the masses, with the attachments folded in.
+    inertia: Vec<Real>,
 }
 
 impl Solver {
@@ -280,7 +285,28 @@ impl Solver {
             linear_iterations: 0,
             iteration_force_residual: Real::INFINITY,
             final_residual: Vec::new(),
+            attachments: Vec::new(),
+            inertia: model.masses.clone(),
         }
+    }
+
+    /// Sets the springs of the coming steps ([`attachment`]; empty: none), replacing the
+    /// previous ones; nothing changes when one of them is invalid (the message says which).
+    pub fn set_attachments(
+        &mut self,
+        model: &Model,
+        attachments: Vec<attachment::Attachment>,
+    ) -> std::result::Result<(), String> {
+        for a in &attachments {
+            a.validate(model)?;
+        }
+        self.attachments = attachments;
+        Ok(())
+    }
+
+    /// The springs of the coming steps.
+    pub fn attachments(&self) -> &[attachment::Attachment] {
+        &self.attachments
     }
 
     /// Advances `state` by one time step.
@@ -467,7 +493,13 @@ impl Solver {
 
     /// `G(yᵏ)` of the current iterate.
     fn potential(&self, model: &Model) -> Real {
-        incremental_potential(model, &self.predicted, &self.iterate, self.params.time_step)
+        incremental_potential(
+            model,
+            &self.inertia,
+            &self.predicted,
+            &self.iterate,
+            self.params.time_step,
+        )
     }
 
     /// Wang & Yang's step length α as it stands (descent methods; [`method`]).
@@ -677,6 +709,14 @@ impl Solver {
         for (v, target) in model.kinematic_targets(&self.initial_positions, t1) {
             self.predicted[v] = target;
         }
+        // the springs in the inertial term: (m', ỹ') of attachment::fold
+        self.inertia.copy_from_slice(&model.masses);
+        attachment::fold(
+            &self.attachments,
+            h * h,
+            &mut self.inertia,
+            &mut self.predicted,
+        );
     }
 
     /// One global iteration (passes A, B, sweeps, step length); returns `max |α Δ|`.
@@ -712,13 +752,14 @@ impl Solver {
 
         // pass B
         let (terms, blocks, predicted) = (&self.neighbor_terms, &self.blocks, &self.predicted);
+        let inertia = &self.inertia;
         let (contacts, no_obstacles) = (&self.contacts, model.obstacles.is_empty());
         // r, D⁻¹, Δ and the relative force residual at y (solver::residual)
         let pass_b = |j: usize| -> (Vec3, Sym3, Vec3, Real) {
             if model.kinematic[j] {
                 return (Vec3::ZERO, Sym3::ZERO, Vec3::ZERO, 0.0);
             }
-            let (r, block) = residual_and_block(model, terms, blocks, predicted, y, h2, j);
+            let (r, block) = residual_and_block(model, inertia, terms, blocks, predicted, y, h2, j);
             let force = residual::relative_residual(model, &contacts[j], r, h2, j);
             let dinv = match descent {
                 None => block.inverse(),
@@ -811,6 +852,7 @@ impl Solver {
         // pass C: step length (Eq. 30–32) and update
         let step_length = self.params.step_length && descent.is_none();
         let (numerator, delta, blocks) = (&self.delta_dot_residual, &self.delta, &self.blocks);
+        let inertia = &self.inertia;
         self.iterate
             .par_chunks_mut(CHUNK)
             .enumerate()
@@ -823,7 +865,8 @@ impl Solver {
                     }
                     let d = delta[j];
                     let alpha = if step_length {
-                        let product = kernels::system_product_split(model, blocks, delta, h2, j);
+                        let product =
+                            kernels::system_product_split(model, inertia, blocks, delta, h2, j);
                         step_length_from(numerator[j], d, product)
                     } else {
                         1.0
@@ -857,6 +900,7 @@ impl Solver {
             self.final_residual = vec![Vec3::ZERO; n];
         }
         let (terms, blocks, predicted) = (&self.neighbor_terms, &self.blocks, &self.predicted);
+        let inertia = &self.inertia;
         self.final_residual
             .par_iter_mut()
             .enumerate()
@@ -864,7 +908,7 @@ impl Solver {
                 *r = if model.kinematic[j] {
                     Vec3::ZERO
                 } else {
-                    residual_and_block(model, terms, blocks, predicted, y, h2, j).0
+                    residual_and_block(model, inertia, terms, blocks, predicted, y, h2, j).0
                 };
             });
         // newton-pcg's barriers (obstacles, self-contact) and obstacle friction are forces of
@@ -933,7 +977,7 @@ impl Solver {
 
     /// `product = H delta` (kinematic rows zero).
     fn apply_system(&mut self, model: &Model, h2: Real) {
-        let (blocks, delta) = (&self.blocks, &self.delta);
+        let (blocks, delta, inertia) = (&self.blocks, &self.delta, &self.inertia);
         self.product
             .par_chunks_mut(CHUNK)
             .enumerate()
@@ -943,7 +987,7 @@ impl Solver {
                     *p = if model.kinematic[j] {
                         Vec3::ZERO
                     } else {
-                        kernels::system_product_split(model, blocks, delta, h2, j)
+                        kernels::system_product_split(model, inertia, blocks, delta, h2, j)
                     };
                 }
             });
@@ -1003,10 +1047,11 @@ fn local_step_on(
 }
 
 /// Pass B's `r_j = m_j (ỹ_j − y_j) − h² ∂E/∂y_j` and the block `D_j = m_j I + h² Σ_i (B_i + B_j)`
-/// (Eq. 24–25, 43) from pass A's terms.
+/// (Eq. 24–25, 43) from pass A's terms, with `m_j` the step's inertia weight ([`attachment`]).
 #[inline]
 fn residual_and_block(
     model: &Model,
+    inertia: &[Real],
     terms: &[NeighborTerms],
     blocks: &[Sym3],
     predicted: &[Vec3],
@@ -1015,7 +1060,7 @@ fn residual_and_block(
     j: usize,
 ) -> (Vec3, Sym3) {
     let (gradient, diagonal) = kernels::gradient_and_diagonal_split(model, terms, blocks, y, j);
-    let m = model.masses[j];
+    let m = inertia[j];
     (
         (predicted[j] - y[j]) * m - gradient * h2,
         Sym3::from_scale(m) + diagonal * h2,
@@ -1098,11 +1143,18 @@ pub(crate) fn elastic_gradient_and_blocks(model: &Model, y: &[Vec3]) -> Vec<(Vec
 }
 
 /// The incremental potential minimised by one implicit Euler step,
-/// `G(y) = Σ ½ m_i ‖y_i − ỹ_i‖² + h² E(y)` over the free vertices' inertia [kg m²].
-pub fn incremental_potential(model: &Model, predicted: &[Vec3], y: &[Vec3], h: Real) -> Real {
+/// `G(y) = Σ ½ m_i ‖y_i − ỹ_i‖² + h² E(y)` over the free vertices' inertia [kg m²], with the
+/// inertia weights `m_i` (the masses, or the solver's with its attachments folded in).
+pub fn incremental_potential(
+    model: &Model,
+    masses: &[Real],
+    predicted: &[Vec3],
+    y: &[Vec3],
+    h: Real,
+) -> Real {
     let inertia: Real = (0..model.vertex_count())
         .filter(|&i| !model.kinematic[i])
-        .map(|i| 0.5 * model.masses[i] * (y[i] - predicted[i]).length_squared())
+        .map(|i| 0.5 * masses[i] * (y[i] - predicted[i]).length_squared())
         .sum();
     inertia + h * h * elastic_energy(model, y)
 }

@@ -594,7 +594,9 @@ mod tests {
             .map(|i| newton_terms(&model, &y, i, &mut hessian[i]).0)
             .collect();
         let mut assembly = Assembly::new(&model);
-        assembly.assemble(&model, &y, &hessian, &terms, h * h, |_| Sym3::ZERO);
+        assembly.assemble(&model, &model.masses, &y, &hessian, &terms, h * h, |_| {
+            Sym3::ZERO
+        });
         (model, assembly)
     }
 

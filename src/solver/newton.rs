@@ -32,11 +32,11 @@ impl Solver {
         let h = self.params.time_step;
         let h2 = h * h;
         let y = self.iterate.clone();
-        let predicted = &self.predicted;
+        let (predicted, inertia) = (&self.predicted, &self.inertia);
         let elastic = super::elastic_gradient_and_blocks(model, &y);
         let full_gradient: Vec<Vec3> = (0..y.len())
             .into_par_iter()
-            .map(|j| (y[j] - predicted[j]) * model.masses[j] + elastic[j].0 * h2)
+            .map(|j| (y[j] - predicted[j]) * inertia[j] + elastic[j].0 * h2)
             .collect();
         // the active set: a vertex on an obstacle that descent would push into it moves only
         // tangentially; one that descent pulls away is free (its multiplier would be negative)
@@ -61,9 +61,7 @@ impl Solver {
             .collect();
         let preconditioner: Vec<Mat3> = (0..y.len())
             .into_par_iter()
-            .map(|j| {
-                (Mat3::from_diagonal(Vec3::splat(model.masses[j])) + elastic[j].1 * h2).inverse()
-            })
+            .map(|j| (Mat3::from_diagonal(Vec3::splat(inertia[j])) + elastic[j].1 * h2).inverse())
             .collect();
         let gradient_norm = dot(&gradient, &gradient).sqrt();
         if !gradient_norm.is_finite() {
@@ -86,7 +84,7 @@ impl Solver {
             (0..v.len())
                 .into_par_iter()
                 .map(|j| {
-                    let hv = v[j] * model.masses[j] + (gp[j] - gm[j]) * (h2 / (2.0 * eps));
+                    let hv = v[j] * inertia[j] + (gp[j] - gm[j]) * (h2 / (2.0 * eps));
                     project(j, hv)
                 })
                 .collect()
@@ -135,7 +133,7 @@ impl Solver {
 
         // Armijo backtracking along the path projected onto the obstacles' outside
         let mut trial_contacts = self.contacts.clone();
-        let g0 = incremental_potential(model, predicted, &y, h);
+        let g0 = incremental_potential(model, inertia, predicted, &y, h);
         let slope = dot(&gradient, &x);
         if slope.is_nan() || slope >= 0.0 {
             return 0.0;
@@ -144,7 +142,7 @@ impl Solver {
         for _ in 0..MAX_BACKTRACKS {
             let mut trial: Vec<Vec3> = y.par_iter().zip(&x).map(|(p, d)| *p + *d * t).collect();
             super::local::project_obstacles(model, &mut trial, &mut trial_contacts, t1);
-            let g = incremental_potential(model, predicted, &trial, h);
+            let g = incremental_potential(model, inertia, predicted, &trial, h);
             if g <= g0 + 1e-4 * t * slope {
                 let moved = super::max_change(&y, &trial);
                 self.iterate.copy_from_slice(&trial);

@@ -183,6 +183,7 @@ fn newton_pass_a(
 /// summed per fixed chunk and then in chunk order (the same bits on any thread count).
 fn potential(
     model: &Model,
+    inertia: &[Real],
     predicted: &[Vec3],
     y: &[Vec3],
     energy: &[Real],
@@ -202,7 +203,7 @@ fn potential(
                     let inertia = if model.kinematic[i] {
                         0.0
                     } else {
-                        0.5 * model.masses[i] * (y[i] - predicted[i]).length_squared()
+                        0.5 * inertia[i] * (y[i] - predicted[i]).length_squared()
                     };
                     inertia + h2 * (e + o.energy)
                 })
@@ -287,7 +288,7 @@ impl Solver {
         }
         // pass B: r = −∇G, the preconditioner and the force residual (the barriers' push
         // included, so no reaction is left free)
-        let (y, predicted) = (&self.iterate, &self.predicted);
+        let (y, predicted, inertia) = (&self.iterate, &self.predicted, &self.inertia);
         let (contact_force, contact_block) = (&s.contact_force, &s.contact_block);
         let (terms, blocks, obstacle) = (&self.neighbor_terms, &self.blocks, &s.obstacle);
         let free = Default::default();
@@ -305,7 +306,8 @@ impl Solver {
                         (*g, *p) = (Vec3::ZERO, Sym3::ZERO);
                         continue;
                     }
-                    let (r, block) = residual_and_block(model, terms, blocks, predicted, y, h2, j);
+                    let (r, block) =
+                        residual_and_block(model, inertia, terms, blocks, predicted, y, h2, j);
                     let o = &obstacle[j];
                     *g = r - o.gradient * h2 + contact_force[j];
                     let rho = relative_residual(model, &free, *g, h2, j);
@@ -335,7 +337,14 @@ impl Solver {
         s.assembled_current = false;
         let preconditioner = self.params.preconditioner;
         if preconditioner == Preconditioner::Multigrid && !s.multigrid_active {
-            set_up_multigrid(s, model, &self.iterate, &self.neighbor_terms, h2);
+            set_up_multigrid(
+                s,
+                model,
+                &self.inertia,
+                &self.iterate,
+                &self.neighbor_terms,
+                h2,
+            );
         }
         let r_norm = dot(&s.gradient, &s.gradient).sqrt();
         // CG to the forcing term, no tighter than the tolerance needs (near it, a third of the
@@ -347,16 +356,30 @@ impl Solver {
             s.projected = true;
             project(&mut s.hessian);
             if s.multigrid_active {
-                set_up_multigrid(s, model, &self.iterate, &self.neighbor_terms, h2);
+                set_up_multigrid(
+                    s,
+                    model,
+                    &self.inertia,
+                    &self.iterate,
+                    &self.neighbor_terms,
+                    h2,
+                );
             }
         }
         if s.x.iter().all(|d| *d == Vec3::ZERO) {
             s.x.copy_from_slice(&s.z); // no CG step taken: the preconditioned residual
         }
         // Armijo backtracking from the largest step that keeps the barrier gaps
-        let predicted = &self.predicted;
-        let g0 = potential(model, predicted, &self.iterate, &s.energy, &s.obstacle, h2)
-            + s.contact.energy
+        let (predicted, inertia) = (&self.predicted, &self.inertia);
+        let g0 = potential(
+            model,
+            inertia,
+            predicted,
+            &self.iterate,
+            &s.energy,
+            &s.obstacle,
+            h2,
+        ) + s.contact.energy
             + friction_energy;
         let slope = dot(&s.gradient, &s.x); // −∇G·x > 0
         if slope.is_nan() || slope <= 0.0 {
@@ -394,6 +417,7 @@ impl Solver {
             );
             let g = potential(
                 model,
+                inertia,
                 predicted,
                 &s.trial,
                 &s.trial_energy,
@@ -445,7 +469,14 @@ impl Solver {
             if preconditioner == Preconditioner::Auto && k == AUTO_SWITCH && !s.multigrid_active {
                 // block Jacobi runs long: multigrid for the rest of the step, CG restarted
                 // from its iterate with the new preconditioner
-                set_up_multigrid(s, model, &self.iterate, &self.neighbor_terms, h2);
+                set_up_multigrid(
+                    s,
+                    model,
+                    &self.inertia,
+                    &self.iterate,
+                    &self.neighbor_terms,
+                    h2,
+                );
                 apply_preconditioner(s);
                 s.p.copy_from_slice(&s.z);
                 rz = dot(&s.cg_residual, &s.z);
@@ -506,7 +537,7 @@ impl Solver {
                     *t = product_terms(model, y, hessian, terms, p, c * CHUNK + k);
                 }
             });
-        let (product, obstacle) = (&s.product, &s.obstacle);
+        let (product, obstacle, inertia) = (&s.product, &s.obstacle, &self.inertia);
         s.hp.par_chunks_mut(CHUNK).enumerate().for_each(|(c, out)| {
             for (k, hp) in out.iter_mut().enumerate() {
                 let j = c * CHUNK + k;
@@ -514,7 +545,7 @@ impl Solver {
                     *hp = Vec3::ZERO;
                     continue;
                 }
-                *hp = p[j] * model.masses[j]
+                *hp = p[j] * inertia[j]
                     + (product_gather(model, y, terms, product, p, j) + obstacle[j].hessian * p[j])
                         * h2;
             }
@@ -564,13 +595,14 @@ pub(super) fn add_obstacle_forces(
 fn set_up_multigrid(
     s: &mut NewtonScratch,
     model: &Model,
+    inertia: &[Real],
     y: &[Vec3],
     neighbors: &[NeighborTerms],
     h2: Real,
 ) {
     let assembly = s.assembly.get_or_insert_with(|| Assembly::new(model));
     let obstacle = &s.obstacle;
-    assembly.assemble(model, y, &s.hessian, neighbors, h2, |j| {
+    assembly.assemble(model, inertia, y, &s.hessian, neighbors, h2, |j| {
         obstacle[j].hessian * h2
     });
     let multigrid = s.multigrid.get_or_insert_with(|| {
