@@ -12,6 +12,7 @@ pub mod contact;
 pub mod error;
 pub mod export;
 pub mod io;
+pub mod live;
 pub mod material;
 pub mod math;
 pub mod mesh;

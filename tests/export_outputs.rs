@@ -164,6 +164,10 @@ const CHROMIUM: &str = "/usr/bin/chromium";
 #[test]
 fn html_viewer_shows_the_cloth_in_headless_chromium() {
     if !Path::new(CHROMIUM).exists() {
+        assert!(
+            std::env::var_os("PERICLOTH_REQUIRE_CHROMIUM").is_none(),
+            "{CHROMIUM} is missing and PERICLOTH_REQUIRE_CHROMIUM is set"
+        );
         println!("SKIPPED: {CHROMIUM} is not installed (apt-get install chromium); the viewer was not opened");
         return;
     }

@@ -117,9 +117,51 @@ impl Animation {
         })
     }
 
+    /// One frame of a simulation in memory (the live viewer's first view): `positions` of
+    /// the membranes' `triangles` at `time`, the obstacles placed at `time`; with the index in
+    /// `obstacles` of each drawn obstacle.
+    pub fn snapshot(
+        name: &str,
+        triangles: &[[u32; 3]],
+        positions: &[Vec3],
+        obstacles: &[Obstacle],
+        camera: Option<View>,
+        time: Real,
+    ) -> (Animation, Vec<usize>) {
+        let bounds = scene_bounds([(positions, time)], obstacles);
+        let spacing = grid_spacing(bounds.radius().max(0.05));
+        let (drawn, tracks): (Vec<usize>, Vec<ObstacleTrack>) = obstacles
+            .iter()
+            .enumerate()
+            .filter_map(|(k, o)| Some((k, track(o, &[time], &bounds, spacing)?)))
+            .unzip();
+        let anim = Animation {
+            name: name.to_string(),
+            triangles: triangles.to_vec(),
+            frames: vec![positions.iter().map(|p| p.as_vec3().to_array()).collect()],
+            frame_indices: vec![0],
+            times: vec![time as f32],
+            frame_rate: 60.0,
+            obstacles: tracks,
+            camera,
+            bounds,
+            grid_spacing: spacing as f32,
+        };
+        (anim, drawn)
+    }
+
     /// Vertices per frame.
     pub fn vertex_count(&self) -> usize {
         self.frames.first().map_or(0, Vec::len)
+    }
+}
+
+/// Where obstacle `o`'s t = 0 mesh is at time `t`.
+pub fn placement(o: &Obstacle, t: Real) -> Rigid {
+    let r = glam::DQuat::from_mat3(&o.motion.rotation(t)).normalize();
+    Rigid {
+        translation: o.motion.apply(Vec3::ZERO, t).as_vec3().to_array(),
+        rotation: r.as_quat().to_array(),
     }
 }
 
@@ -149,18 +191,7 @@ fn track(o: &Obstacle, times: &[Real], bounds: &Bounds, spacing: Real) -> Option
             (kind, p, n, t)
         }
     };
-    let motion = (!o.motion.is_fixed()).then(|| {
-        times
-            .iter()
-            .map(|&t| {
-                let r = glam::DQuat::from_mat3(&o.motion.rotation(t)).normalize();
-                Rigid {
-                    translation: o.motion.apply(Vec3::ZERO, t).as_vec3().to_array(),
-                    rotation: r.as_quat().to_array(),
-                }
-            })
-            .collect()
-    });
+    let motion = (!o.motion.is_fixed()).then(|| times.iter().map(|&t| placement(o, t)).collect());
     Some(ObstacleTrack {
         kind,
         positions: positions.iter().map(|p| p.to_array()).collect(),

@@ -7,8 +7,12 @@ use super::animation::Animation;
 use super::base64;
 use serde_json::{json, Value};
 
-/// The page; `__PERICLOTH_DATA__` and `__PERICLOTH_TITLE__` are filled in.
+/// The page; `__PERICLOTH_CORE__`, `__PERICLOTH_DATA__` and `__PERICLOTH_TITLE__` are
+/// filled in.
 const TEMPLATE: &str = include_str!("viewer.html");
+
+/// The drawing code the exported viewer and the live page share (`periclothView`).
+pub const VIEWER_CORE: &str = include_str!("viewer-core.js");
 
 fn f32s<'a>(values: impl IntoIterator<Item = &'a f32>) -> String {
     let bytes: Vec<u8> = values.into_iter().flat_map(|v| v.to_le_bytes()).collect();
@@ -85,6 +89,7 @@ pub fn page(anim: &Animation) -> String {
         .replace('<', "&lt;")
         .replace('>', "&gt;");
     TEMPLATE
+        .replacen("__PERICLOTH_CORE__", VIEWER_CORE, 1)
         .replacen("__PERICLOTH_TITLE__", &title, 1)
         .replacen("__PERICLOTH_DATA__", &json, 1)
 }

@@ -43,6 +43,13 @@ pub struct LoadedScene {
 /// Loads a built-in scene by name, or a scene file by path, and applies `overrides`
 /// (`key=value`). The key `quality` picks a preset (`ci`, `default`, `paper`).
 pub fn load(name_or_path: &str, overrides: &[String]) -> Result<LoadedScene> {
+    let (scene_value, source, base_dir) = load_value(name_or_path)?;
+    resolve(scene_value, &source, overrides, base_dir)
+}
+
+/// The parsed TOML of a built-in scene or a scene file, before presets and overrides, with
+/// its source (for messages) and base directory (see [`resolve`]).
+pub fn load_value(name_or_path: &str) -> Result<(Value, String, PathBuf)> {
     let (text, source, base_dir) = if let Some(text) = builtin::get(name_or_path) {
         (
             text.to_string(),
@@ -66,7 +73,7 @@ pub fn load(name_or_path: &str, overrides: &[String]) -> Result<LoadedScene> {
         text.parse::<toml::Table>()
             .map_err(|e| Error::Scene(format!("{source}: {e}")))?,
     );
-    resolve(scene_value, &source, overrides, base_dir)
+    Ok((scene_value, source, base_dir))
 }
 
 /// Applies the quality preset and the overrides to a parsed scene and checks it.

@@ -1049,6 +1049,7 @@ fn local_step_on(
 /// Pass B's `r_j = m_j (ỹ_j − y_j) − h² ∂E/∂y_j` and the block `D_j = m_j I + h² Σ_i (B_i + B_j)`
 /// (Eq. 24–25, 43) from pass A's terms, with `m_j` the step's inertia weight ([`attachment`]).
 #[inline]
+#[allow(clippy::too_many_arguments)]
 fn residual_and_block(
     model: &Model,
     inertia: &[Real],

@@ -14,6 +14,7 @@ mod bench;
 mod ccd;
 mod check;
 mod export;
+mod live;
 mod render;
 mod reproduce;
 
@@ -36,13 +37,18 @@ enum Command {
     /// outputs.
     Run {
         /// A built-in scene name (see `pericloth scenes`) or the path of a scene TOML file.
-        #[arg(required_unless_present = "resume")]
+        #[arg(required_unless_present_any = ["resume", "replay"])]
         scene: Option<String>,
         /// Continue the stopped run in DIR from its last written frame (DIR/checkpoint.bin,
         /// DIR/scene.toml) up to --frames (default: the frame count it was started with);
         /// later stats lines and point cache samples are dropped first.
-        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "out", "set"])]
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "out", "set", "replay"])]
         resume: Option<PathBuf>,
+        /// Run the live session recorded in DIR (`pericloth live --out DIR`) again, applying
+        /// its inputs at the same steps: the frames are the session's (into --out, default
+        /// DIR/replay).
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "set", "frames", "certify", "preview", "format"])]
+        replay: Option<PathBuf>,
         /// Output directory (default: out/<scene name>).
         #[arg(long, value_name = "DIR")]
         out: Option<PathBuf>,
@@ -72,6 +78,14 @@ enum Command {
         #[arg(long)]
         certify: bool,
     },
+    /// Run a scene continuously and show it in a browser page where the mouse drags the cloth.
+    ///
+    /// Serves one page on 127.0.0.1 (the printed address carries a token the page needs):
+    /// orbit/zoom camera, status line, play/pause, single step, reset, live gravity, s0,
+    /// bending and friction, and grab-and-drag (a stiff spring the solver treats as any other
+    /// force, so contact and the no-intersection guarantee still hold). With --out the session
+    /// is written as a run directory plus inputs.jsonl (`pericloth run --replay DIR`).
+    Live(live::LiveArgs),
     /// Render a run's frames: PNG per frame, animated GIF, MP4 (with ffmpeg), contact sheet.
     ///
     /// Headless (no GPU, no display). Membranes are two-sided (front orange, back blue) or
@@ -172,8 +186,16 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run {
+            replay: Some(dir),
+            out,
+            threads,
+            ..
+        } => live::replay(&dir, out, threads),
+        Command::Live(args) => live::run(args),
+        Command::Run {
             scene,
             resume,
+            replay: None,
             out,
             frames,
             threads,
@@ -271,15 +293,7 @@ fn run(
         preview,
         certify,
     } = flags;
-    if let Some(n) = threads {
-        if n == 0 {
-            return Err("--threads must be ≥ 1".into());
-        }
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-            .map_err(|e| format!("cannot start {n} threads: {e}"))?;
-    }
+    live::set_threads(threads)?;
     let (loaded, checkpoint) = match (&resume, scene_name) {
         (Some(dir), _) => {
             let (loaded, ck) = run_module::load_resume(dir).map_err(|e| e.to_string())?;

@@ -1,0 +1,131 @@
+//! `pericloth live` and `pericloth run --replay`.
+
+use pericloth::live::{self, LiveOptions};
+use std::net::IpAddr;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+
+/// Arguments of `pericloth live`.
+#[derive(clap::Args)]
+pub struct LiveArgs {
+    /// A built-in scene name (see `pericloth scenes`) or the path of a scene TOML file.
+    scene: String,
+    /// The port to listen on (0: any free port; the address is printed).
+    #[arg(long, default_value_t = 8000)]
+    port: u16,
+    /// The address to listen on. Anything but loopback lets other machines drive the
+    /// simulation (they still need the printed token).
+    #[arg(long, default_value = "127.0.0.1")]
+    bind: IpAddr,
+    /// Worker threads of the simulation (default: all cores).
+    #[arg(long, value_name = "N")]
+    threads: Option<usize>,
+    /// Write the session into DIR (a run directory plus inputs.jsonl, which
+    /// `pericloth run --replay DIR` runs again to the same frames).
+    #[arg(long, value_name = "DIR")]
+    out: Option<PathBuf>,
+    /// Override a scene value, as for `run`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Stiffness of the spring that pulls a grabbed vertex [N/m] (default: the free
+    /// vertices' weight over 1 % of the membranes' size).
+    #[arg(long, value_name = "N_PER_M")]
+    grab_stiffness: Option<f64>,
+}
+
+pub fn set_threads(threads: Option<usize>) -> Result<(), String> {
+    if let Some(n) = threads {
+        if n == 0 {
+            return Err("--threads must be ≥ 1".into());
+        }
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(n)
+            .build_global()
+            .map_err(|e| format!("cannot start {n} threads: {e}"))?;
+    }
+    Ok(())
+}
+
+fn stop_on_ctrl_c() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let _ = ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+    });
+    stop
+}
+
+pub fn run(args: LiveArgs) -> Result<(), String> {
+    set_threads(args.threads)?;
+    if !args.bind.is_loopback() {
+        eprintln!(
+            "warning: listening on {} lets other machines reach the simulation (with the token)",
+            args.bind
+        );
+    }
+    let stop = stop_on_ctrl_c();
+    let options = LiveOptions {
+        bind: args.bind,
+        port: args.port,
+        out: args.out.clone(),
+        grab_stiffness: args.grab_stiffness,
+        log: Arc::new(|line: &str| eprintln!("live: {line}")),
+    };
+    let summary = live::serve(
+        &args.scene,
+        &args.set,
+        &options,
+        stop,
+        &mut |url| {
+            println!("open {url}");
+            println!("(Ctrl-C ends the session)");
+        },
+        &mut |w| eprintln!("warning: {w}"),
+    )
+    .map_err(|e| e.to_string())?;
+    let frame_rate = pericloth::scene::load(&args.scene, &args.set)
+        .map(|l| l.scene.output.frame_rate)
+        .unwrap_or(60.0);
+    let mut delays = summary.input_delays_ms.clone();
+    delays.sort_by(f64::total_cmp);
+    println!(
+        "{} steps; while playing {:.2} simulated frames per second ({:.1} ms per frame)",
+        summary.steps,
+        summary.frames_per_second(frame_rate),
+        1e3 / summary.frames_per_second(frame_rate).max(1e-9)
+    );
+    if let (Some(first), Some(last)) = (delays.first(), delays.last()) {
+        println!(
+            "grab/drag message to the first frame sent with it: {} messages, median {:.1} ms, \
+             min {first:.1} ms, max {last:.1} ms",
+            delays.len(),
+            delays[delays.len() / 2]
+        );
+    }
+    if let Some(out) = &args.out {
+        println!("{} frames -> {}", summary.frames, out.display());
+    }
+    Ok(())
+}
+
+/// `pericloth run --replay DIR [--out DIR2]`.
+pub fn replay(dir: &Path, out: Option<PathBuf>, threads: Option<usize>) -> Result<(), String> {
+    set_threads(threads)?;
+    let out = out.unwrap_or_else(|| dir.join("replay"));
+    let stop = stop_on_ctrl_c();
+    let started = std::time::Instant::now();
+    let s = live::session::replay(dir, &out, &stop).map_err(|e| e.to_string())?;
+    println!(
+        "replayed {} steps, {} inputs, {} frames in {:.1} s{} -> {}",
+        s.steps,
+        s.inputs,
+        s.frames,
+        started.elapsed().as_secs_f64(),
+        if s.interrupted { " (interrupted)" } else { "" },
+        out.display()
+    );
+    Ok(())
+}
