@@ -63,6 +63,8 @@ pub struct LiveOptions {
     pub out: Option<PathBuf>,
     /// The grab spring's stiffness [N/m] (default: [`default_grab_stiffness`]).
     pub grab_stiffness: Option<Real>,
+    /// Worker threads of the simulation (default: all cores); it runs inside its own pool.
+    pub threads: Option<usize>,
     /// The log.
     pub log: Log,
 }
@@ -207,11 +209,16 @@ pub fn serve(
         log: options.log.clone(),
     });
     let url = format!("http://{}/?token={token}", url_host(addr));
+    // the simulation runs inside its pool, so that its parallel loops start on a worker
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(options.threads.unwrap_or(0))
+        .build()
+        .map_err(|e| Error::Scene(format!("cannot start the worker threads: {e}")))?;
     let simulation = {
         let shared = shared.clone();
         std::thread::Builder::new()
             .name("simulation".into())
-            .spawn(move || simulate(session, receiver, &shared, &drawn))
+            .spawn(move || pool.install(|| simulate(session, receiver, &shared, &drawn)))
             .map_err(|e| Error::Scene(format!("cannot start the simulation thread: {e}")))?
     };
     ready(&url);

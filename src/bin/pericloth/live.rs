@@ -34,17 +34,17 @@ pub struct LiveArgs {
     grab_stiffness: Option<f64>,
 }
 
-pub fn set_threads(threads: Option<usize>) -> Result<(), String> {
-    if let Some(n) = threads {
-        if n == 0 {
-            return Err("--threads must be ≥ 1".into());
-        }
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(n)
-            .build_global()
-            .map_err(|e| format!("cannot start {n} threads: {e}"))?;
+/// The worker threads of a simulation (`--threads`; default all cores). A simulation runs
+/// inside it (`install`), so that its parallel loops start on a worker: from outside the pool
+/// every loop would be handed over and waited for (the skirt's steps were 1.2× slower so).
+pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool, String> {
+    if threads == Some(0) {
+        return Err("--threads must be ≥ 1".into());
     }
-    Ok(())
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| format!("cannot start {threads:?} threads: {e}"))
 }
 
 fn stop_on_ctrl_c() -> Arc<AtomicBool> {
@@ -59,7 +59,9 @@ fn stop_on_ctrl_c() -> Arc<AtomicBool> {
 }
 
 pub fn run(args: LiveArgs) -> Result<(), String> {
-    set_threads(args.threads)?;
+    if args.threads == Some(0) {
+        return Err("--threads must be ≥ 1".into());
+    }
     if !args.bind.is_loopback() {
         eprintln!(
             "warning: listening on {} lets other machines reach the simulation (with the token)",
@@ -72,6 +74,7 @@ pub fn run(args: LiveArgs) -> Result<(), String> {
         port: args.port,
         out: args.out.clone(),
         grab_stiffness: args.grab_stiffness,
+        threads: args.threads,
         log: Arc::new(|line: &str| eprintln!("live: {line}")),
     };
     let summary = live::serve(
@@ -113,11 +116,13 @@ pub fn run(args: LiveArgs) -> Result<(), String> {
 
 /// `pericloth run --replay DIR [--out DIR2]`.
 pub fn replay(dir: &Path, out: Option<PathBuf>, threads: Option<usize>) -> Result<(), String> {
-    set_threads(threads)?;
+    let pool = pool(threads)?;
     let out = out.unwrap_or_else(|| dir.join("replay"));
     let stop = stop_on_ctrl_c();
     let started = std::time::Instant::now();
-    let s = live::session::replay(dir, &out, &stop).map_err(|e| e.to_string())?;
+    let s = pool
+        .install(|| live::session::replay(dir, &out, &stop))
+        .map_err(|e| e.to_string())?;
     println!(
         "replayed {} steps, {} inputs, {} frames in {:.1} s{} -> {}",
         s.steps,

@@ -293,7 +293,7 @@ fn run(
         preview,
         certify,
     } = flags;
-    live::set_threads(threads)?;
+    let pool = live::pool(threads)?;
     let (loaded, checkpoint) = match (&resume, scene_name) {
         (Some(dir), _) => {
             let (loaded, ck) = run_module::load_resume(dir).map_err(|e| e.to_string())?;
@@ -352,31 +352,34 @@ fn run(
     };
     let warn_bar = bar.clone();
     let mut warn = move |w: String| warn_bar.suspend(|| eprintln!("warning: {w}"));
-    let summary = run_scene_with_warnings(
-        &loaded,
-        &options,
-        &stop,
-        &mut |stats, _| {
-            let elapsed = started.elapsed().as_secs_f64().max(1e-9);
-            bar.set_position(stats.frame as u64);
-            bar.set_message(format!(
-                "t = {:.3} s  {:.2} frames/s  {} iterations  stretch {:.3}",
-                stats.time,
-                stats.frame as f64 / elapsed,
-                stats.iterations,
-                stats.max_stretch
-            ));
-            if let Some(p) = previewer.as_mut() {
-                let mesh = out_dir.join(format!("frame_{:05}.{frame_ext}", stats.frame));
-                if let Err(e) = p.frame(stats.frame, stats.time, &mesh) {
-                    bar.println(format!("warning: preview stopped: {e}"));
-                    previewer = None;
-                }
-            }
-        },
-        &mut warn,
-    )
-    .map_err(|e| e.to_string())?;
+    let summary = pool
+        .install(|| {
+            run_scene_with_warnings(
+                &loaded,
+                &options,
+                &stop,
+                &mut |stats, _| {
+                    let elapsed = started.elapsed().as_secs_f64().max(1e-9);
+                    bar.set_position(stats.frame as u64);
+                    bar.set_message(format!(
+                        "t = {:.3} s  {:.2} frames/s  {} iterations  stretch {:.3}",
+                        stats.time,
+                        stats.frame as f64 / elapsed,
+                        stats.iterations,
+                        stats.max_stretch
+                    ));
+                    if let Some(p) = previewer.as_mut() {
+                        let mesh = out_dir.join(format!("frame_{:05}.{frame_ext}", stats.frame));
+                        if let Err(e) = p.frame(stats.frame, stats.time, &mesh) {
+                            bar.println(format!("warning: preview stopped: {e}"));
+                            previewer = None;
+                        }
+                    }
+                },
+                &mut warn,
+            )
+        })
+        .map_err(|e| e.to_string())?;
     bar.finish_and_clear();
     if let Some(p) = previewer {
         match p.finish() {
