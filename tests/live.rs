@@ -239,7 +239,26 @@ fn bad_messages_close_their_connection_and_the_server_goes_on() {
     assert!(http_status(&live, &format!("/../../etc/passwd?token={token}"), &host).contains("404"));
     assert!(http_status(&live, &format!("/?token={token}"), "evil.example").contains("421"));
     assert!(live.alive());
+    // a value `--set` refuses is answered with its message; the page stays connected
     let mut ws = good_client(&live);
+    ws.send(Message::text(
+        r#"{"type":"set","key":"membrane.material.s0","value":-5}"#,
+    ))
+    .unwrap();
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let notice = loop {
+        assert!(Instant::now() < deadline, "no notice for the refused value");
+        if let Message::Text(t) = ws.read().unwrap() {
+            let v: Value = serde_json::from_str(t.as_str()).unwrap();
+            if v["type"] == "notice" {
+                break v["message"].as_str().unwrap().to_string();
+            }
+        }
+    };
+    assert!(
+        notice.contains("not applied") && notice.contains("s0"),
+        "{notice}"
+    );
     ws.send(Message::text(r#"{"type":"pause"}"#)).unwrap();
     drop(ws);
     let log = live.log();
@@ -493,6 +512,21 @@ fn the_page_shows_the_simulation_and_the_mouse_drags_the_cloth() {
         "the vertex stayed {left:.4} m of {initial:.4} m from the target"
     );
     page.mouse("mouseReleased", x, y - 80.0);
+    page.wait_for("pericloth.grabbed < 0", 10);
+    // a second grab in a row, elsewhere, and a live setting
+    page.eval("pericloth.send({type: 'set', key: 'membrane.bending', value: 0.02})");
+    std::thread::sleep(Duration::from_millis(300));
+    let at: Vec<f64> =
+        serde_json::from_value(page.eval(&format!("pericloth.screenOf({grabbed})"))).unwrap();
+    page.mouse("mousePressed", at[0] + 25.0, at[1] + 40.0);
+    let second = page.eval("pericloth.grabbed").as_i64().unwrap();
+    assert!(second >= 0, "the second grab took nothing");
+    for k in 1..=4 {
+        page.mouse("mouseMoved", at[0] + 25.0 + 10.0 * k as f64, at[1] + 40.0);
+        std::thread::sleep(Duration::from_millis(30));
+    }
+    std::thread::sleep(Duration::from_millis(1000));
+    page.mouse("mouseReleased", at[0] + 65.0, at[1] + 40.0);
     // pause stops the counter
     page.eval("pericloth.send({type: 'pause'})");
     page.wait_for("!pericloth.playing", 30);
@@ -504,7 +538,7 @@ fn the_page_shows_the_simulation_and_the_mouse_drags_the_cloth() {
     let _ = browser.kill();
     let _ = browser.wait();
     let printed = live.stop();
-    assert!(printed.contains("simulated frames per second"), "{printed}");
+    assert!(printed.contains("frames per second"), "{printed}");
     // no intersection in any frame, and the recording replays bit for bit
     let check = Command::new(env!("CARGO_BIN_EXE_pericloth"))
         .arg("check")
@@ -541,6 +575,16 @@ fn the_page_shows_the_simulation_and_the_mouse_drags_the_cloth() {
         );
     }
     let log = std::fs::read_to_string(out.join("inputs.jsonl")).unwrap();
-    assert!(log.contains("\"grab\"") && log.contains("\"drag\"") && log.contains("\"end\""));
+    for kind in [
+        "\"grab\"",
+        "\"drag\"",
+        "\"release\"",
+        "\"set\"",
+        "\"pause\"",
+        "\"end\"",
+    ] {
+        assert!(log.contains(kind), "no {kind} in inputs.jsonl");
+    }
+    assert_eq!(log.matches("\"grab\"").count(), 2, "{log}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -88,8 +88,8 @@ pub struct LiveSummary {
 }
 
 impl LiveSummary {
-    /// Simulated output frames (at `frame_rate` per simulated second) per wall-clock second
-    /// while playing.
+    /// Simulated frames of `1/frame_rate` s per wall-clock second while playing (stepping
+    /// only: waits for the wall clock and pauses are left out).
     pub fn frames_per_second(&self, frame_rate: Real) -> Real {
         self.playing_simulated * frame_rate / self.playing_seconds.max(1e-9)
     }

@@ -498,3 +498,125 @@ pub fn replay(dir: &Path, out: &Path, stop: &AtomicBool) -> Result<ReplaySummary
     session.finish()?;
     Ok(summary)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn session() -> Session {
+        Session::start("hanging-cloth", &["quality=ci".into()], None, &mut |_| {}).unwrap()
+    }
+
+    #[test]
+    fn inputs_change_the_simulation_or_are_refused_with_the_reason() {
+        let mut s = session();
+        let free = s.model.kinematic.iter().position(|&k| !k).unwrap();
+        let pinned = s.model.kinematic.iter().position(|&k| k).unwrap();
+        let s0 = s.value_of("membrane.material.s0").unwrap();
+        s.apply(&Input::Set {
+            key: "membrane.material.s0".into(),
+            value: 2.0 * s0,
+        })
+        .unwrap();
+        assert_eq!(s.value_of("membrane.material.s0"), Some(2.0 * s0));
+        // refused as `--set` refuses it, and nothing changes
+        let e = s
+            .apply(&Input::Set {
+                key: "membrane.material.s0".into(),
+                value: -1.0,
+            })
+            .unwrap_err();
+        assert!(e.contains("s0"), "{e}");
+        assert_eq!(s.value_of("membrane.material.s0"), Some(2.0 * s0));
+        let grab = |vertex| Input::Grab {
+            client: 1,
+            vertex,
+            target: [0.0, 0.0, 0.0],
+            stiffness: 10.0,
+        };
+        assert!(s.apply(&grab(pinned)).unwrap_err().contains("handle"));
+        assert!(s
+            .apply(&Input::Drag {
+                client: 1,
+                target: [0.0; 3]
+            })
+            .unwrap_err()
+            .contains("without a grab"));
+        s.apply(&grab(free)).unwrap();
+        assert_eq!(s.grab_count(), 1);
+        for _ in 0..3 {
+            s.step().unwrap();
+        }
+        assert!(s.state != s.initial);
+        s.apply(&Input::Reset).unwrap();
+        assert_eq!(s.state, s.initial);
+        assert_eq!(s.grab_count(), 0);
+    }
+
+    /// A recorded session (a set, a grab, drags, a release, a reset) replays to the same
+    /// frames, bit for bit.
+    #[test]
+    fn a_recorded_session_replays_bit_for_bit() {
+        let dir = std::env::temp_dir().join(format!("pericloth-session-{}", std::process::id()));
+        let (recorded, replayed) = (dir.join("recorded"), dir.join("replayed"));
+        std::fs::remove_dir_all(&dir).ok();
+        let mut s = Session::start(
+            "hanging-cloth",
+            &["quality=ci".into()],
+            Some(&recorded),
+            &mut |_| {},
+        )
+        .unwrap();
+        let free = s.model.kinematic.iter().position(|&k| !k).unwrap();
+        let p = s.state.positions[free];
+        let per_frame = s.steps_per_frame();
+        let script = [
+            (
+                1,
+                Input::Set {
+                    key: "membrane.bending".into(),
+                    value: 0.05,
+                },
+            ),
+            (
+                per_frame,
+                Input::Grab {
+                    client: 3,
+                    vertex: free,
+                    target: [p.x + 0.01, p.y, p.z],
+                    stiffness: 50.0,
+                },
+            ),
+            (
+                per_frame + 2,
+                Input::Drag {
+                    client: 3,
+                    target: [p.x + 0.02, p.y + 0.01, p.z + 0.1 / 3.0],
+                },
+            ),
+            (2 * per_frame + 1, Input::Release { client: 3 }),
+            (3 * per_frame, Input::Reset),
+        ];
+        for k in 0..4 * per_frame + 3 {
+            for (_, input) in script.iter().filter(|(at, _)| *at == k) {
+                s.apply(input).unwrap();
+            }
+            s.step().unwrap();
+        }
+        s.finish().unwrap();
+        let stop = AtomicBool::new(false);
+        let summary = replay(&recorded, &replayed, &stop).unwrap();
+        assert_eq!(summary.inputs, script.len());
+        assert_eq!(summary.frames, 4);
+        for f in 0..=4 {
+            let name = format!("frame_{f:05}.ply");
+            let (a, b) = (recorded.join(&name), replayed.join(&name));
+            assert!(
+                std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
+                "{name} differs"
+            );
+        }
+        assert!(replay(&recorded, &recorded, &stop).is_err());
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -89,16 +89,13 @@ pub fn run(args: LiveArgs) -> Result<(), String> {
         &mut |w| eprintln!("warning: {w}"),
     )
     .map_err(|e| e.to_string())?;
-    let frame_rate = pericloth::scene::load(&args.scene, &args.set)
-        .map(|l| l.scene.output.frame_rate)
-        .unwrap_or(60.0);
     let mut delays = summary.input_delays_ms.clone();
     delays.sort_by(f64::total_cmp);
     println!(
-        "{} steps; while playing {:.2} simulated frames per second ({:.1} ms per frame)",
+        "{} steps; while playing {:.2} simulated 1/60 s frames per second ({:.1} ms per 1/60 s)",
         summary.steps,
-        summary.frames_per_second(frame_rate),
-        1e3 / summary.frames_per_second(frame_rate).max(1e-9)
+        summary.frames_per_second(60.0),
+        1e3 / summary.frames_per_second(60.0).max(1e-9)
     );
     if let (Some(first), Some(last)) = (delays.first(), delays.last()) {
         println!(
