@@ -4,11 +4,13 @@
 //! (The `.pc2` writer/reader round trip itself is tested in `io_outputs.rs`.)
 
 mod common;
-use common::{pericloth_cli, simulate_cloth_over_ball, temp_dir};
+use common::{
+    chromium, chromium_available, cloth_pixels, pericloth_cli, simulate_cloth_over_ball, temp_dir,
+};
 
 use pericloth::render::Image;
 use std::path::Path;
-use std::process::{Command, Stdio};
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 fn frame_positions(dir: &Path, k: usize) -> Vec<[f32; 3]> {
@@ -159,16 +161,9 @@ fn html_viewer_is_one_file_that_loads_nothing() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
-const CHROMIUM: &str = "/usr/bin/chromium";
-
 #[test]
 fn html_viewer_shows_the_cloth_in_headless_chromium() {
-    if !Path::new(CHROMIUM).exists() {
-        assert!(
-            std::env::var_os("PERICLOTH_REQUIRE_CHROMIUM").is_none(),
-            "{CHROMIUM} is missing and PERICLOTH_REQUIRE_CHROMIUM is set"
-        );
-        println!("SKIPPED: {CHROMIUM} is not installed (apt-get install chromium); the viewer was not opened");
+    if !chromium_available() {
         return;
     }
     let dir = temp_dir("export", "chromium");
@@ -177,20 +172,7 @@ fn html_viewer_shows_the_cloth_in_headless_chromium() {
     let shot = dir.join("shot.png");
     let profile = dir.join("profile");
     let url = format!("file://{}#frame=2", dir.join("view.html").display());
-    let mut child = Command::new(CHROMIUM)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--enable-unsafe-swiftshader",
-            "--disable-quic",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            "--window-size=800,600",
-        ])
-        .arg(format!("--user-data-dir={}", profile.display()))
+    let mut child = chromium(&profile)
         .arg(format!("--screenshot={}", shot.display()))
         .arg(&url)
         .stdout(Stdio::null())
@@ -215,16 +197,11 @@ fn html_viewer_shows_the_cloth_in_headless_chromium() {
     );
     let img = Image::decode_png(&std::fs::read(&shot).unwrap()).unwrap();
     assert_eq!((img.width(), img.height()), (800, 600));
-    let (mut cloth, mut distinct) = (0usize, std::collections::HashSet::new());
+    let cloth = cloth_pixels(&img);
+    let mut distinct = std::collections::HashSet::new();
     for y in 0..img.height() {
         for x in 0..img.width() {
-            let c = img.get(x, y);
-            let (r, b) = (c[0] as i32, c[2] as i32);
-            // the membrane's front (orange) or back (blue); ground and background are grey
-            if (r > 100 && r - b > 50) || (b > 50 && b - r > 30) {
-                cloth += 1;
-            }
-            distinct.insert(c);
+            distinct.insert(img.get(x, y));
         }
     }
     assert!(

@@ -1,6 +1,8 @@
 //! `pericloth live`: the server against hostile clients, and the page in headless Chromium
 //! driven through the DevTools protocol (grab and drag, pause, the recorded session replayed).
 
+mod common;
+use common::{chromium, chromium_available, cloth_pixels};
 use pericloth::render::Image;
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader, Read, Write};
@@ -10,8 +12,6 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 use tungstenite::client::IntoClientRequest;
 use tungstenite::{Message, WebSocket};
-
-const CHROMIUM: &str = "/usr/bin/chromium";
 
 fn temp_dir(name: &str) -> PathBuf {
     let dir = std::env::temp_dir().join(format!("pericloth-live-{name}-{}", std::process::id()));
@@ -316,10 +316,41 @@ impl DevTools {
         }
     }
 
+    /// The screen point of the triangle centroid seen nearest to `(dx, dy)` px from the
+    /// view's middle.
+    fn point_on_cloth_near(&mut self, dx: f64, dy: f64) -> (f64, f64) {
+        let at = self.eval(&format!(
+            "(() => {{ let best = null, d = 1e9; const w = innerWidth / 2 + {dx}, h = innerHeight / 2 + {dy};
+               for (let t = 0; ; t++) {{ const s = pericloth.screenOfTriangle(t);
+                 if (!s) break;
+                 const e = Math.hypot(s[0] - w, s[1] - h); if (e < d) {{ d = e; best = s; }} }}
+               return best; }})()"
+        ));
+        (at[0].as_f64().unwrap(), at[1].as_f64().unwrap())
+    }
+
+    /// Presses the left button on the cloth nearest to `(dx, dy)` px from the middle (again,
+    /// up to five times, where the moving cloth left the point before the press):
+    /// the point pressed and the vertex the page grabbed.
+    fn grab_near(&mut self, dx: f64, dy: f64) -> (f64, f64, i64) {
+        for _ in 0..5 {
+            let (x, y) = self.point_on_cloth_near(dx, dy);
+            self.mouse("mousePressed", x, y);
+            let grabbed = self.eval("pericloth.grabbed").as_i64().unwrap();
+            if grabbed >= 0 {
+                return (x, y, grabbed);
+            }
+            self.mouse("mouseReleased", x, y);
+        }
+        panic!("five presses near ({dx}, {dy}) px from the middle grabbed nothing");
+    }
+
     fn mouse(&mut self, kind: &str, x: f64, y: f64) {
+        // the left button is down while pressed and moved, up once released
+        let buttons = (kind != "mouseReleased") as u32;
         self.call(
             "Input.dispatchMouseEvent",
-            json!({"type": kind, "x": x, "y": y, "button": "left", "buttons": 1, "clickCount": 1}),
+            json!({"type": kind, "x": x, "y": y, "button": "left", "buttons": buttons, "clickCount": 1}),
         );
     }
 }
@@ -327,21 +358,8 @@ impl DevTools {
 /// Opens `url` in headless Chromium with remote debugging; returns the browser and a DevTools
 /// connection to the page.
 fn open_in_chromium(url: &str, profile: &Path) -> (Child, DevTools) {
-    let child = Command::new(CHROMIUM)
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--enable-unsafe-swiftshader",
-            "--use-angle=swiftshader",
-            "--disable-quic",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--disable-component-update",
-            "--disable-sync",
-            "--window-size=800,600",
-            "--remote-debugging-port=0",
-        ])
-        .arg(format!("--user-data-dir={}", profile.display()))
+    let child = chromium(profile)
+        .arg("--remote-debugging-port=0")
         .arg(url)
         .stdout(Stdio::null())
         .stderr(std::fs::File::create(profile.with_extension("log")).unwrap())
@@ -434,12 +452,7 @@ fn frame_files(dir: &Path) -> Vec<PathBuf> {
 /// the counter; the session's frames have no intersection and replay bit for bit.
 #[test]
 fn the_page_shows_the_simulation_and_the_mouse_drags_the_cloth() {
-    if !Path::new(CHROMIUM).exists() {
-        assert!(
-            std::env::var_os("PERICLOTH_REQUIRE_CHROMIUM").is_none(),
-            "{CHROMIUM} is missing and PERICLOTH_REQUIRE_CHROMIUM is set"
-        );
-        println!("SKIPPED: {CHROMIUM} is not installed (apt-get install chromium)");
+    if !chromium_available() {
         return;
     }
     let dir = temp_dir("page");
@@ -462,33 +475,14 @@ fn the_page_shows_the_simulation_and_the_mouse_drags_the_cloth() {
     let shot = page.call("Page.captureScreenshot", json!({"format": "png"}));
     let png = pericloth::export::base64::decode(shot["data"].as_str().unwrap()).unwrap();
     let img = Image::decode_png(&png).unwrap();
-    let mut cloth = 0usize;
-    for y in 0..img.height() {
-        for x in 0..img.width() {
-            let c = img.get(x, y);
-            let (r, b) = (c[0] as i32, c[2] as i32);
-            if (r > 100 && r - b > 50) || (b > 50 && b - r > 30) {
-                cloth += 1;
-            }
-        }
-    }
+    let cloth = cloth_pixels(&img);
     let pixels = (img.width() * img.height()) as usize;
     assert!(
         cloth > pixels / 100,
         "only {cloth} cloth-coloured pixels of {pixels}"
     );
     // grab the free vertex nearest the middle of the view and drag 80 px up
-    let start = page.eval(
-        "(() => { let best = -1, d = 1e9; const w = innerWidth / 2, h = innerHeight / 2;
-           for (let i = 0; i < 100000; i++) { const s = pericloth.screenOf(i);
-             if (!s || !Number.isFinite(s[0])) break;
-             const e = Math.hypot(s[0] - w, s[1] - h); if (e < d) { d = e; best = i; } }
-           return pericloth.screenOf(best); })()",
-    );
-    let (x, y) = (start[0].as_f64().unwrap(), start[1].as_f64().unwrap());
-    page.mouse("mousePressed", x, y);
-    let grabbed = page.eval("pericloth.grabbed").as_i64().unwrap();
-    assert!(grabbed >= 0, "nothing grabbed at ({x}, {y})");
+    let (x, y, grabbed) = page.grab_near(0.0, 0.0);
     let before: Vec<f64> =
         serde_json::from_value(page.eval(&format!("pericloth.vertex({grabbed})"))).unwrap();
     for k in 1..=8 {
@@ -516,17 +510,13 @@ fn the_page_shows_the_simulation_and_the_mouse_drags_the_cloth() {
     // a second grab in a row, elsewhere, and a live setting
     page.eval("pericloth.send({type: 'set', key: 'membrane.bending', value: 0.02})");
     std::thread::sleep(Duration::from_millis(300));
-    let at: Vec<f64> =
-        serde_json::from_value(page.eval(&format!("pericloth.screenOf({grabbed})"))).unwrap();
-    page.mouse("mousePressed", at[0] + 25.0, at[1] + 40.0);
-    let second = page.eval("pericloth.grabbed").as_i64().unwrap();
-    assert!(second >= 0, "the second grab took nothing");
+    let (x2, y2, _) = page.grab_near(0.0, 60.0);
     for k in 1..=4 {
-        page.mouse("mouseMoved", at[0] + 25.0 + 10.0 * k as f64, at[1] + 40.0);
+        page.mouse("mouseMoved", x2 + 10.0 * k as f64, y2);
         std::thread::sleep(Duration::from_millis(30));
     }
     std::thread::sleep(Duration::from_millis(1000));
-    page.mouse("mouseReleased", at[0] + 65.0, at[1] + 40.0);
+    page.mouse("mouseReleased", x2 + 40.0, y2);
     // pause stops the counter
     page.eval("pericloth.send({type: 'pause'})");
     page.wait_for("!pericloth.playing", 30);

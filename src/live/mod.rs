@@ -537,6 +537,14 @@ fn connection(mut stream: TcpStream, peer: SocketAddr, shared: &Shared) {
     }
 }
 
+/// A read that found nothing before the socket's timeout (the next loop tries again).
+fn waiting(e: &tungstenite::Error) -> bool {
+    matches!(e, tungstenite::Error::Io(e) if matches!(
+        e.kind(),
+        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
+    ))
+}
+
 /// Closes `ws` with `code` and `reason` (logged by the caller).
 fn close(ws: &mut WebSocket<TcpStream>, code: CloseCode, reason: &str) {
     let mut short = reason.to_string();
@@ -552,11 +560,7 @@ fn close(ws: &mut WebSocket<TcpStream>, code: CloseCode, reason: &str) {
     while Instant::now() < until {
         match ws.read() {
             Ok(_) => {}
-            Err(tungstenite::Error::Io(e))
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) => {}
+            Err(e) if waiting(&e) => {}
             Err(_) => break,
         }
     }
@@ -631,11 +635,7 @@ fn socket(mut ws: WebSocket<TcpStream>, client: u64, shared: &Shared) -> String 
                 return format!("bad message: {reason}");
             }
             Ok(_) => {}
-            Err(tungstenite::Error::Io(e))
-                if matches!(
-                    e.kind(),
-                    std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                ) => {}
+            Err(e) if waiting(&e) => {}
             Err(tungstenite::Error::Capacity(e)) => {
                 let reason = format!("message too large: {e}");
                 close(&mut ws, CloseCode::Size, &reason);

@@ -441,20 +441,10 @@ pub fn read_log(dir: &Path) -> Result<Vec<LogLine>> {
 
 /// Runs the session recorded in `dir` (its `scene.toml` and `inputs.jsonl`) again, writing
 /// into `out`: each input is applied before the same step as in the session, so the frames are
-/// the session's, bit for bit. Inputs the session refused are refused again (and counted out).
+/// the session's, bit for bit (the log holds only the inputs the session applied).
 pub fn replay(dir: &Path, out: &Path, stop: &AtomicBool) -> Result<ReplaySummary> {
     let log = read_log(dir)?;
-    let path = dir.join("scene.toml");
-    let text = std::fs::read_to_string(&path).map_err(|e| {
-        Error::Scene(format!(
-            "{}: cannot read the session's scene: {e}",
-            path.display()
-        ))
-    })?;
-    let value = toml::Value::Table(
-        text.parse::<toml::Table>()
-            .map_err(|e| Error::Scene(format!("{}: {e}", path.display())))?,
-    );
+    let (value, source) = crate::run::read_run_scene(dir)?;
     if std::path::absolute(dir).ok() == std::path::absolute(out).ok() {
         return Err(Error::Scene(format!(
             "--out {} is the recorded session itself: replay into another directory",
@@ -463,7 +453,7 @@ pub fn replay(dir: &Path, out: &Path, stop: &AtomicBool) -> Result<ReplaySummary
     }
     let mut session = Session::from_value(
         value,
-        path.display().to_string(),
+        source,
         dir.to_path_buf(),
         &[],
         Some(out),

@@ -136,6 +136,15 @@ pub struct RunSummary {
 /// checkpoint was written (its hash differs).
 pub fn load_resume(dir: &Path) -> Result<(LoadedScene, Checkpoint)> {
     let ck = checkpoint::read(dir)?;
+    let (value, source) = read_run_scene(dir)?;
+    let loaded = crate::scene::resolve(value, &source, &[], ck.base_dir.clone())?;
+    check_scene_hash(&loaded, &ck, dir)?;
+    Ok((loaded, ck))
+}
+
+/// The parsed `scene.toml` of the run in `dir` (resolved, so presets and overrides are in
+/// it) and its path for messages.
+pub fn read_run_scene(dir: &Path) -> Result<(toml::Value, String)> {
     let path = dir.join("scene.toml");
     let text = std::fs::read_to_string(&path).map_err(|e| {
         Error::Scene(format!(
@@ -147,10 +156,7 @@ pub fn load_resume(dir: &Path) -> Result<(LoadedScene, Checkpoint)> {
         text.parse::<toml::Table>()
             .map_err(|e| Error::Scene(format!("{}: {e}", path.display())))?,
     );
-    let source = path.display().to_string();
-    let loaded = crate::scene::resolve(value, &source, &[], ck.base_dir.clone())?;
-    check_scene_hash(&loaded, &ck, dir)?;
-    Ok((loaded, ck))
+    Ok((value, path.display().to_string()))
 }
 
 fn check_scene_hash(loaded: &LoadedScene, ck: &Checkpoint, dir: &Path) -> Result<()> {

@@ -337,14 +337,7 @@ impl Solver {
         s.assembled_current = false;
         let preconditioner = self.params.preconditioner;
         if preconditioner == Preconditioner::Multigrid && !s.multigrid_active {
-            set_up_multigrid(
-                s,
-                model,
-                &self.inertia,
-                &self.iterate,
-                &self.neighbor_terms,
-                h2,
-            );
+            self.set_up_multigrid(s, model, h2);
         }
         let r_norm = dot(&s.gradient, &s.gradient).sqrt();
         // CG to the forcing term, no tighter than the tolerance needs (near it, a third of the
@@ -356,14 +349,7 @@ impl Solver {
             s.projected = true;
             project(&mut s.hessian);
             if s.multigrid_active {
-                set_up_multigrid(
-                    s,
-                    model,
-                    &self.inertia,
-                    &self.iterate,
-                    &self.neighbor_terms,
-                    h2,
-                );
+                self.set_up_multigrid(s, model, h2);
             }
         }
         if s.x.iter().all(|d| *d == Vec3::ZERO) {
@@ -469,14 +455,7 @@ impl Solver {
             if preconditioner == Preconditioner::Auto && k == AUTO_SWITCH && !s.multigrid_active {
                 // block Jacobi runs long: multigrid for the rest of the step, CG restarted
                 // from its iterate with the new preconditioner
-                set_up_multigrid(
-                    s,
-                    model,
-                    &self.inertia,
-                    &self.iterate,
-                    &self.neighbor_terms,
-                    h2,
-                );
+                self.set_up_multigrid(s, model, h2);
                 apply_preconditioner(s);
                 s.p.copy_from_slice(&s.z);
                 rz = dot(&s.cg_residual, &s.z);
@@ -520,6 +499,23 @@ impl Solver {
     }
 
     /// `hp = (M + h² (H + H_obstacles)) p` (kinematic rows zero).
+    /// Assembles the system at the iterate and sets up the multigrid cycle on it (with
+    /// self-contact's diagonal blocks), for the rest of the step.
+    fn set_up_multigrid(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
+        let (inertia, y, neighbors) = (&self.inertia, &self.iterate, &self.neighbor_terms);
+        let assembly = s.assembly.get_or_insert_with(|| Assembly::new(model));
+        let obstacle = &s.obstacle;
+        assembly.assemble(model, inertia, y, &s.hessian, neighbors, h2, |j| {
+            obstacle[j].hessian * h2
+        });
+        let multigrid = s.multigrid.get_or_insert_with(|| {
+            Multigrid::new(&assembly.matrix, &Graph::of_bonds(model), &model.kinematic)
+        });
+        multigrid.setup(&assembly.matrix, &s.contact_block);
+        s.assembled_current = true;
+        s.multigrid_active = true;
+    }
+
     fn apply_newton_system(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
         if let Some(assembly) = s.assembly.as_ref().filter(|_| s.assembled_current) {
             assembly.matrix.multiply(&s.p, &mut s.hp);
@@ -588,29 +584,6 @@ pub(super) fn add_obstacle_forces(
         };
         *r -= gradient * (h * h);
     });
-}
-
-/// Assembles the system at `y` and sets up the multigrid cycle on it (with self-contact's
-/// diagonal blocks), for the rest of the step.
-fn set_up_multigrid(
-    s: &mut NewtonScratch,
-    model: &Model,
-    inertia: &[Real],
-    y: &[Vec3],
-    neighbors: &[NeighborTerms],
-    h2: Real,
-) {
-    let assembly = s.assembly.get_or_insert_with(|| Assembly::new(model));
-    let obstacle = &s.obstacle;
-    assembly.assemble(model, inertia, y, &s.hessian, neighbors, h2, |j| {
-        obstacle[j].hessian * h2
-    });
-    let multigrid = s.multigrid.get_or_insert_with(|| {
-        Multigrid::new(&assembly.matrix, &Graph::of_bonds(model), &model.kinematic)
-    });
-    multigrid.setup(&assembly.matrix, &s.contact_block);
-    s.assembled_current = true;
-    s.multigrid_active = true;
 }
 
 /// ℍ⁺ projected to PSD at every vertex ([`VertexHessian::project`]).

@@ -125,3 +125,57 @@ pub fn a3_stretch(t: Real) -> Real {
     }
     0.5 * (lo + hi)
 }
+
+/// Debian's headless browser (the viewer tests).
+pub const CHROMIUM: &str = "/usr/bin/chromium";
+
+/// Whether Chromium is installed; where it is not, a test skips with a notice, unless
+/// `PERICLOTH_REQUIRE_CHROMIUM` is set (CI), where the missing browser fails the test.
+pub fn chromium_available() -> bool {
+    if std::path::Path::new(CHROMIUM).exists() {
+        return true;
+    }
+    assert!(
+        std::env::var_os("PERICLOTH_REQUIRE_CHROMIUM").is_none(),
+        "{CHROMIUM} is missing and PERICLOTH_REQUIRE_CHROMIUM is set"
+    );
+    println!("SKIPPED: {CHROMIUM} is not installed (apt-get install chromium)");
+    false
+}
+
+/// Pixels of a screenshot in the membranes' colours: front orange or back blue (ground and
+/// background are grey).
+pub fn cloth_pixels(img: &pericloth::render::Image) -> usize {
+    let mut cloth = 0;
+    for y in 0..img.height() {
+        for x in 0..img.width() {
+            let c = img.get(x, y);
+            let (r, b) = (c[0] as i32, c[2] as i32);
+            if (r > 100 && r - b > 50) || (b > 50 && b - r > 30) {
+                cloth += 1;
+            }
+        }
+    }
+    cloth
+}
+
+/// Headless Chromium at 800×600 with software WebGL (SwiftShader), nothing fetched in the
+/// background, and its profile in `profile`.
+pub fn chromium(profile: &std::path::Path) -> std::process::Command {
+    let mut command = std::process::Command::new(CHROMIUM);
+    command
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--enable-unsafe-swiftshader",
+            "--use-angle=swiftshader",
+            "--disable-quic",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--disable-component-update",
+            "--disable-sync",
+            "--window-size=800,600",
+        ])
+        .arg(format!("--user-data-dir={}", profile.display()));
+    command
+}
