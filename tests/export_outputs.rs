@@ -5,7 +5,8 @@
 
 mod common;
 use common::{
-    chromium, chromium_available, cloth_pixels, pericloth_cli, simulate_cloth_over_ball, temp_dir,
+    chromium, chromium_available, cloth_pixels, kill_browser, pericloth_cli,
+    simulate_cloth_over_ball, temp_dir,
 };
 
 use pericloth::render::Image;
@@ -184,8 +185,7 @@ fn html_viewer_shows_the_cloth_in_headless_chromium() {
     let deadline = Instant::now() + Duration::from_secs(120);
     while child.try_wait().unwrap().is_none() {
         if Instant::now() > deadline {
-            let _ = child.kill();
-            let _ = child.wait();
+            kill_browser(&mut child);
             panic!("chromium did not finish within 120 s");
         }
         std::thread::sleep(Duration::from_millis(100));

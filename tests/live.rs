@@ -2,7 +2,7 @@
 //! driven through the DevTools protocol (grab and drag, pause, the recorded session replayed).
 
 mod common;
-use common::{chromium, chromium_available, cloth_pixels};
+use common::{chromium, chromium_available, cloth_pixels, kill_browser};
 use pericloth::render::Image;
 use serde_json::{json, Value};
 use std::io::{BufRead, BufReader, Read, Write};
@@ -355,16 +355,27 @@ impl DevTools {
     }
 }
 
+/// A browser that is ended, with all its processes, when dropped (also when a test fails).
+struct Browser(Child);
+
+impl Drop for Browser {
+    fn drop(&mut self) {
+        kill_browser(&mut self.0);
+    }
+}
+
 /// Opens `url` in headless Chromium with remote debugging; returns the browser and a DevTools
 /// connection to the page.
-fn open_in_chromium(url: &str, profile: &Path) -> (Child, DevTools) {
-    let child = chromium(profile)
-        .arg("--remote-debugging-port=0")
-        .arg(url)
-        .stdout(Stdio::null())
-        .stderr(std::fs::File::create(profile.with_extension("log")).unwrap())
-        .spawn()
-        .unwrap();
+fn open_in_chromium(url: &str, profile: &Path) -> (Browser, DevTools) {
+    let child = Browser(
+        chromium(profile)
+            .arg("--remote-debugging-port=0")
+            .arg(url)
+            .stdout(Stdio::null())
+            .stderr(std::fs::File::create(profile.with_extension("log")).unwrap())
+            .spawn()
+            .unwrap(),
+    );
     let port_file = profile.join("DevToolsActivePort");
     let deadline = Instant::now() + Duration::from_secs(60);
     let port = loop {
@@ -458,7 +469,7 @@ fn the_page_shows_the_simulation_and_the_mouse_drags_the_cloth() {
     let dir = temp_dir("page");
     let out = dir.join("session");
     let live = Live::start(&dir, &["--out", out.to_str().unwrap()]);
-    let (mut browser, mut page) = open_in_chromium(&live.url, &dir.join("profile"));
+    let (browser, mut page) = open_in_chromium(&live.url, &dir.join("profile"));
     page.call("Runtime.enable", json!({}));
     page.wait_for("window.pericloth && pericloth.frames > 2", 90);
     // frames keep arriving
@@ -525,8 +536,7 @@ fn the_page_shows_the_simulation_and_the_mouse_drags_the_cloth() {
     std::thread::sleep(Duration::from_millis(1500));
     let b = page.eval("pericloth.sequence").as_u64().unwrap();
     assert_eq!(a, b, "the counter moved while paused");
-    let _ = browser.kill();
-    let _ = browser.wait();
+    drop(browser);
     let printed = live.stop();
     assert!(printed.contains("frames per second"), "{printed}");
     // no intersection in any frame, and the recording replays bit for bit

@@ -160,9 +160,12 @@ pub fn cloth_pixels(img: &pericloth::render::Image) -> usize {
 }
 
 /// Headless Chromium at 800×600 with software WebGL (SwiftShader), nothing fetched in the
-/// background, and its profile in `profile`.
+/// background, and its profile in `profile`; in a process group of its own, so that
+/// [`kill_browser`] ends its renderer and GPU processes too.
 pub fn chromium(profile: &std::path::Path) -> std::process::Command {
+    use std::os::unix::process::CommandExt;
     let mut command = std::process::Command::new(CHROMIUM);
+    command.process_group(0);
     command
         .args([
             "--headless",
@@ -178,4 +181,13 @@ pub fn chromium(profile: &std::path::Path) -> std::process::Command {
         ])
         .arg(format!("--user-data-dir={}", profile.display()));
     command
+}
+
+/// Ends a browser started by [`chromium`] and every process of its group.
+pub fn kill_browser(child: &mut std::process::Child) {
+    let group = format!("-{}", child.id());
+    let _ = std::process::Command::new("kill")
+        .args(["-KILL", "--", &group])
+        .status();
+    let _ = child.wait();
 }
