@@ -164,11 +164,16 @@ fn closed_reason(ws: &mut Socket) -> String {
     }
 }
 
-fn http_status(live: &Live, path: &str, host: &str) -> String {
+fn http_response(live: &Live, path: &str, host: &str) -> String {
     let mut s = TcpStream::connect(live.host()).unwrap();
     write!(s, "GET {path} HTTP/1.1\r\nHost: {host}\r\n\r\n").unwrap();
     let mut text = String::new();
     s.read_to_string(&mut text).unwrap();
+    text
+}
+
+fn http_status(live: &Live, path: &str, host: &str) -> String {
+    let text = http_response(live, path, host);
     text.lines().next().unwrap_or("").to_string()
 }
 
@@ -235,6 +240,13 @@ fn bad_messages_close_their_connection_and_the_server_goes_on() {
         }
     }
     assert!(http_status(&live, &format!("/?token={token}"), &host).contains("200"));
+    // the page loads nothing from the network
+    let page = http_response(&live, &format!("/?token={token}"), &host);
+    assert!(page.contains("Content-Security-Policy: default-src 'none'"));
+    let body = &page[page.find("\r\n\r\n").unwrap()..];
+    for remote in ["http://", "https://", "src=\"", "<link", "@import"] {
+        assert!(!body.contains(remote), "the page references {remote}");
+    }
     assert!(http_status(&live, "/?token=nope", &host).contains("403"));
     assert!(http_status(&live, &format!("/../../etc/passwd?token={token}"), &host).contains("404"));
     assert!(http_status(&live, &format!("/?token={token}"), "evil.example").contains("421"));
@@ -266,6 +278,21 @@ fn bad_messages_close_their_connection_and_the_server_goes_on() {
         assert!(log.contains(reason), "the log has no `{reason}`:\n{log}");
     }
     assert!(!log.contains("panicked"), "{log}");
+    // connections that say nothing hold every slot (8; more than that are opened, as a
+    // closing page may still hold one for a moment): the next is refused, and once they time
+    // out (5 s) a page is served again
+    let idle: Vec<TcpStream> = (0..12)
+        .map(|_| TcpStream::connect(live.host()).unwrap())
+        .collect();
+    std::thread::sleep(Duration::from_millis(300));
+    let busy = http_status(&live, &format!("/?token={token}"), &host);
+    assert!(
+        busy.contains("503"),
+        "a connection past the limit got {busy}"
+    );
+    std::thread::sleep(Duration::from_secs(6));
+    drop(idle);
+    assert!(http_status(&live, &format!("/?token={token}"), &host).contains("200"));
     live.stop();
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -164,6 +164,7 @@ pub fn answer_refusal(stream: &mut TcpStream, refusal: &Refusal) {
         body.len()
     );
     let _ = stream.flush();
+    let _ = stream.shutdown(std::net::Shutdown::Write);
 }
 
 /// Serves the page: no caching, no referrer (the address carries the token), and a content

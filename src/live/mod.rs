@@ -484,6 +484,10 @@ fn accept(mut stream: TcpStream, peer: SocketAddr, shared: &Arc<Shared>) {
             "{peer}: refused ({}): {}",
             refusal.status, refusal.reason
         ));
+        // take what the client sent first: closing on unread data would reset the connection
+        // before the answer is read
+        let _ = stream.set_read_timeout(Some(Duration::from_millis(100)));
+        let _ = std::io::Read::read(&mut stream, &mut [0u8; http::MAX_REQUEST_BYTES]);
         http::answer_refusal(&mut stream, &refusal);
         return;
     }
