@@ -162,6 +162,27 @@ fn frame_number(name: &str) -> Option<usize> {
     stem.parse().ok()
 }
 
+/// Removes the frame files of `dir` numbered after `last` (all of them for `None`).
+fn remove_frames_after(dir: &Path, last: Option<usize>) -> Result<(), IoError> {
+    let entries = fs::read_dir(dir).map_err(|e| IoError::Read {
+        path: dir.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let Some(frame) = name.to_str().and_then(frame_number) else {
+            continue;
+        };
+        if last.is_none_or(|last| frame > last) {
+            fs::remove_file(entry.path()).map_err(|e| IoError::Write {
+                path: entry.path(),
+                message: e.to_string(),
+            })?;
+        }
+    }
+    Ok(())
+}
+
 /// Writes the frames of one run into an output directory.
 ///
 /// Frames must be written in order with consecutive numbers; the first frame written may have
@@ -178,9 +199,10 @@ pub struct FrameWriter {
 }
 
 impl FrameWriter {
-    /// Prepares output into `dir`, creating it (and its parents) if needed. Existing files
-    /// there are kept, except `animation.pc2`, which is replaced by an empty cache for
-    /// `num_points` points.
+    /// Prepares output into `dir`, creating it (and its parents) if needed. Frame files of an
+    /// earlier run there (`frame_NNNNN.ply|obj`) are removed, so that readers of the directory
+    /// see only this run's frames, and `animation.pc2` is replaced by an empty cache for
+    /// `num_points` points; other files are kept.
     ///
     /// `frame_rate` is the number of output frames per simulated second; it is not stored in
     /// the files (the PC2 sample rate counts frames between samples, which is always 1 here)
@@ -209,6 +231,7 @@ impl FrameWriter {
                 });
             }
         }
+        remove_frames_after(dir, None)?;
         let pc2 = Self::open_pc2(dir, num_points, 0)?;
         Ok(Self::with_cache(
             dir, format, triangles, num_points, frame_rate, pc2,
@@ -234,22 +257,7 @@ impl FrameWriter {
                 path: path.clone(),
                 message: os_message(&e),
             })?;
-        let entries = fs::read_dir(dir).map_err(|e| IoError::Read {
-            path: dir.to_path_buf(),
-            message: e.to_string(),
-        })?;
-        for entry in entries.flatten() {
-            let name = entry.file_name();
-            let Some(frame) = name.to_str().and_then(frame_number) else {
-                continue;
-            };
-            if frame > last_frame {
-                fs::remove_file(entry.path()).map_err(|e| IoError::Write {
-                    path: entry.path(),
-                    message: e.to_string(),
-                })?;
-            }
-        }
+        remove_frames_after(dir, Some(last_frame))?;
         Ok(Self::with_cache(
             dir, format, triangles, num_points, frame_rate, pc2,
         ))
@@ -418,6 +426,27 @@ mod tests {
             .collect();
         v.sort();
         v
+    }
+
+    /// A new run in a directory leaves no frame of an earlier, longer run behind (readers
+    /// of the directory would take them for its own), and keeps other files.
+    #[test]
+    fn a_new_run_removes_the_frames_of_an_earlier_one() {
+        let dir = scratch_dir("rerun");
+        let mut w = FrameWriter::create(&dir, MeshFormat::Ply, vec![[0, 1, 2]], 3, 30.0).unwrap();
+        for f in 0..3 {
+            w.write_frame(f, &tri(0.1 * f as f64)).unwrap();
+        }
+        w.finish().unwrap();
+        fs::write(dir.join("frame_00002.obj"), "not ours either").unwrap();
+        fs::write(dir.join("notes.txt"), "mine").unwrap();
+        let mut w = FrameWriter::create(&dir, MeshFormat::Ply, vec![[0, 1, 2]], 3, 30.0).unwrap();
+        w.write_frame(0, &tri(0.0)).unwrap();
+        w.finish().unwrap();
+        assert_eq!(
+            names(&dir),
+            vec!["animation.pc2", "frame_00000.ply", "notes.txt"]
+        );
     }
 
     #[test]
