@@ -3,8 +3,9 @@
 //! `stats.jsonl`) plus `inputs.jsonl`, the log that [`replay`] runs again to the same frames.
 //!
 //! `inputs.jsonl` has one JSON object per line, each with `step`, the time steps taken when it
-//! happened: `{"step": k, "input": {…}}` (applied before step k + 1), `{"step": k, "frame": f}`
-//! (frame f written after step k) and, at a clean end, `{"step": k, "end": true}`.
+//! happened: `{"step": k, "input": {…}}` (applied before step k + 1), the same with
+//! `"refused": "why"` for an input that was not applied, `{"step": k, "frame": f}` (frame f
+//! written after step k) and, at a clean end, `{"step": k, "end": true}`.
 
 use super::protocol::Input;
 use crate::error::{Error, Result};
@@ -33,6 +34,9 @@ pub struct LogLine {
     /// An input applied before the next step.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub input: Option<Input>,
+    /// Why `input` was not applied (replay skips it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub refused: Option<String>,
     /// A frame written.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frame: Option<usize>,
@@ -207,8 +211,26 @@ impl Session {
     }
 
     /// Applies `input` before the next step and records it in the log; the error (nothing
-    /// changed) says why it was not applied.
+    /// changed; logged as refused) says why it was not applied.
     pub fn apply(&mut self, input: &Input) -> std::result::Result<(), String> {
+        let outcome = self.apply_unlogged(input);
+        if outcome == Ok(false) {
+            return Ok(()); // nothing happened: nothing to record
+        }
+        let refused = outcome.as_ref().err().cloned();
+        self.record(LogLine {
+            step: self.steps,
+            input: Some(input.clone()),
+            refused,
+            frame: None,
+            end: None,
+        })
+        .map_err(|e| e.to_string())?;
+        outcome.map(|_| ())
+    }
+
+    /// [`Session::apply`] without the log: whether anything happened.
+    fn apply_unlogged(&mut self, input: &Input) -> std::result::Result<bool, String> {
         match input {
             Input::Play | Input::Pause | Input::Step => {}
             Input::Reset => {
@@ -241,18 +263,12 @@ impl Session {
             Input::Release { client } => {
                 let mut grabs = self.grabs.clone();
                 if grabs.remove(client).is_none() {
-                    return Ok(()); // nothing held: nothing to record
+                    return Ok(false); // nothing held
                 }
                 self.attach(grabs)?;
             }
         }
-        self.record(LogLine {
-            step: self.steps,
-            input: Some(input.clone()),
-            frame: None,
-            end: None,
-        })
-        .map_err(|e| e.to_string())
+        Ok(true)
     }
 
     fn attach(
@@ -352,6 +368,7 @@ impl Session {
         self.record(LogLine {
             step: self.steps,
             input: None,
+            refused: None,
             frame: Some(frame),
             end: None,
         })
@@ -373,6 +390,7 @@ impl Session {
         self.record(LogLine {
             step: self.steps,
             input: None,
+            refused: None,
             frame: None,
             end: Some(true),
         })?;
@@ -441,7 +459,7 @@ pub fn read_log(dir: &Path) -> Result<Vec<LogLine>> {
 
 /// Runs the session recorded in `dir` (its `scene.toml` and `inputs.jsonl`) again, writing
 /// into `out`: each input is applied before the same step as in the session, so the frames are
-/// the session's, bit for bit (the log holds only the inputs the session applied).
+/// the session's, bit for bit (inputs the session refused are skipped).
 pub fn replay(dir: &Path, out: &Path, stop: &AtomicBool) -> Result<ReplaySummary> {
     let log = read_log(dir)?;
     let (value, source) = crate::run::read_run_scene(dir)?;
@@ -462,6 +480,7 @@ pub fn replay(dir: &Path, out: &Path, stop: &AtomicBool) -> Result<ReplaySummary
     let total = log.last().map_or(0, |l| l.step);
     let mut inputs = log
         .iter()
+        .filter(|l| l.refused.is_none())
         .filter_map(|l| Some((l.step, l.input.as_ref()?)))
         .peekable();
     let mut summary = ReplaySummary {
@@ -591,12 +610,25 @@ mod tests {
             for (_, input) in script.iter().filter(|(at, _)| *at == k) {
                 s.apply(input).unwrap();
             }
+            if k == 2 {
+                let bad = Input::Set {
+                    key: "membrane.bending".into(),
+                    value: -1.0,
+                };
+                assert!(s.apply(&bad).is_err());
+            }
             s.step().unwrap();
         }
         s.finish().unwrap();
         let stop = AtomicBool::new(false);
         let summary = replay(&recorded, &replayed, &stop).unwrap();
-        assert_eq!(summary.inputs, script.len());
+        assert_eq!(
+            summary.inputs,
+            script.len(),
+            "the refused input was replayed"
+        );
+        let log = read_log(&recorded).unwrap();
+        assert_eq!(log.iter().filter(|l| l.refused.is_some()).count(), 1);
         assert_eq!(summary.frames, 4);
         for f in 0..=4 {
             let name = format!("frame_{f:05}.ply");
