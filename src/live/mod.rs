@@ -22,8 +22,8 @@ pub mod session;
 
 use crate::error::{Error, Result};
 use crate::export::{animation, html, Animation};
-use crate::math::{Real, Vec3};
-use crate::render::View;
+use crate::math::Real;
+use crate::render::{Bounds, View};
 use protocol::{ClientMessage, FrameHeader, Input, Limits};
 use serde_json::json;
 use session::Session;
@@ -63,8 +63,9 @@ pub struct LiveOptions {
     pub out: Option<PathBuf>,
     /// The grab spring's stiffness [N/m] (default: [`default_grab_stiffness`]).
     pub grab_stiffness: Option<Real>,
-    /// Worker threads of the simulation (default: all cores); it runs inside its own pool.
-    pub threads: Option<usize>,
+    /// The worker threads the simulation runs inside (`install`, so that its parallel loops
+    /// start on a worker).
+    pub pool: Arc<rayon::ThreadPool>,
     /// The log.
     pub log: Log,
 }
@@ -101,11 +102,8 @@ pub fn default_grab_stiffness(session: &Session) -> Real {
     let model = &session.model;
     let free = (0..model.vertex_count()).filter(|&i| !model.kinematic[i]);
     let mass: Real = free.map(|i| model.masses[i]).sum();
-    let (lo, hi) = model.rest_positions.iter().fold(
-        (Vec3::splat(Real::INFINITY), Vec3::splat(Real::NEG_INFINITY)),
-        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
-    );
-    let size = (hi - lo).length().max(1e-3);
+    let rest = Bounds::of(&model.rest_positions);
+    let size = (rest.max - rest.min).length().max(1e-3);
     mass * STANDARD_GRAVITY / (0.01 * size)
 }
 
@@ -209,11 +207,7 @@ pub fn serve(
         log: options.log.clone(),
     });
     let url = format!("http://{}/?token={token}", url_host(addr));
-    // the simulation runs inside its pool, so that its parallel loops start on a worker
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(options.threads.unwrap_or(0))
-        .build()
-        .map_err(|e| Error::Scene(format!("cannot start the worker threads: {e}")))?;
+    let pool = options.pool.clone();
     let simulation = {
         let shared = shared.clone();
         std::thread::Builder::new()
@@ -279,15 +273,11 @@ fn url_host(addr: SocketAddr) -> String {
 
 fn limits_of(session: &Session) -> Limits {
     let p = &session.state.positions;
-    let center = p.iter().sum::<Vec3>() / p.len().max(1) as Real;
-    let radius = p
-        .iter()
-        .map(|q| (*q - center).length())
-        .fold(0.0, Real::max);
+    let bounds = Bounds::of(p);
     Limits {
         vertices: p.len(),
-        reach: 10.0 * radius.max(0.1),
-        center,
+        reach: 10.0 * bounds.radius().max(0.1),
+        center: bounds.center(),
     }
 }
 

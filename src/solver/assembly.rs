@@ -13,10 +13,10 @@
 //!
 //! [`product_gather`]: super::hessian::product_gather
 
-use super::hessian::{product_response, ProductInputs, VertexHessian};
-use super::kernels::{through_bond, wing_difference, NeighborTerms};
+use super::hessian::{fan_difference, product_response, ProductInputs, VertexHessian};
+use super::kernels::{through_bond, wing_difference, wing_difference_of, NeighborTerms};
 use crate::math::{outer, Mat3, Real, Sym3, Vec3};
-use crate::model::{Model, NO_VERTEX};
+use crate::model::Model;
 use rayon::prelude::*;
 
 /// A sparse matrix of 3×3 blocks in compressed rows (columns sorted per row).
@@ -309,10 +309,7 @@ fn stencil_blocks(
                 model.bond_neighbor[bonds.start + column - 1]
             };
             let unit = |k: u32| if k == u { e } else { Vec3::ZERO };
-            let fans: Vec3 = model.fan_pairs[model.fans(i)]
-                .iter()
-                .map(|&[a, b]| unit(a) - unit(b))
-                .sum();
+            let fans = fan_difference(model, unit, i);
             let g_n = neighbors[i].normal_gradient; // pass A's ∂W_i/∂N_i
             *out[column].col_mut(d) = t.neighbor.self_gradient + fans.cross(g_n);
             let n = &t.neighbor;
@@ -328,17 +325,9 @@ fn stencil_blocks(
                 };
                 // as `product_gather` gathers vertex i's terms at b (through M_i and the
                 // residual r̃_ib, the normal N_i, and X_i)
-                let [plus, minus] = model.bond_wings[back];
-                let wing = |k: u32| {
-                    if k == NO_VERTEX {
-                        unit(i as u32)
-                    } else {
-                        unit(k)
-                    }
-                };
                 let gathered = through_bond(n, rest, w, dv)
                     + wing_difference(y, i, model.bond_wings[back]).cross(n.normal_gradient)
-                    + (wing(plus) - wing(minus)).cross(g_n)
+                    + wing_difference_of(unit, i, model.bond_wings[back]).cross(g_n)
                     + t.residual_matrix * ((y[b] - yi) * w);
                 *out[row * s + column].col_mut(d) = gathered;
             }

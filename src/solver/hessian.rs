@@ -319,12 +319,12 @@ pub fn product_response(
     }
 }
 
-/// `Σ_fans (x_a − x_b)` over vertex j's fans.
+/// `Σ_fans (x_a − x_b)` over vertex j's fans, of the field `x` (a vertex index to its vector).
 #[inline(always)]
-pub(crate) fn fan_difference(model: &Model, x: &[Vec3], j: usize) -> Vec3 {
+pub(crate) fn fan_difference(model: &Model, x: impl Fn(u32) -> Vec3, j: usize) -> Vec3 {
     model.fan_pairs[model.fans(j)]
         .iter()
-        .map(|&[a, b]| x[a as usize] - x[b as usize])
+        .map(|&[a, b]| x(a) - x(b))
         .sum()
 }
 
@@ -341,7 +341,7 @@ pub fn product_gather(
 ) -> Vec3 {
     let mut product = gather_bonds(model, y, v, j, &|i| &terms[i].neighbor);
     // the second derivative of N: d(∂N_i/∂y_j)ᵀ g_N,i, the wings' (and the fans') difference of v
-    product += fan_difference(model, v, j).cross(neighbors[j].normal_gradient);
+    product += fan_difference(model, |k| v[k as usize], j).cross(neighbors[j].normal_gradient);
     let bonds = model.bonds(j);
     for ((&i, &w), &wings) in model.bond_neighbor[bonds.clone()]
         .iter()

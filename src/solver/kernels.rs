@@ -344,8 +344,18 @@ pub(crate) fn through_bond(t: &NeighborTerms, xi_ji: Vec3, w: Real, dx: Vec3) ->
 /// `y_k₊ − y_k₋` for the wings of a bond j → i (triangles (i, j, k₊) and (i, k₋, j); a missing
 /// wing is i): crossed with `∂W_i/∂N_i`, the bond's part of `∂W_i/∂y_j` through the normal.
 #[inline(always)]
-pub(crate) fn wing_difference(y: &[Vec3], i: usize, [plus, minus]: [u32; 2]) -> Vec3 {
-    let pick = |k: u32| if k == NO_VERTEX { y[i] } else { y[k as usize] };
+pub(crate) fn wing_difference(y: &[Vec3], i: usize, wings: [u32; 2]) -> Vec3 {
+    wing_difference_of(|k| y[k as usize], i, wings)
+}
+
+/// [`wing_difference`] of the field `x` (a vertex index to its vector).
+#[inline(always)]
+pub(crate) fn wing_difference_of(
+    x: impl Fn(u32) -> Vec3,
+    i: usize,
+    [plus, minus]: [u32; 2],
+) -> Vec3 {
+    let pick = |k: u32| if k == NO_VERTEX { x(i as u32) } else { x(k) };
     pick(plus) - pick(minus)
 }
 

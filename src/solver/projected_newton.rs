@@ -498,7 +498,6 @@ impl Solver {
         true
     }
 
-    /// `hp = (M + h² (H + H_obstacles)) p` (kinematic rows zero).
     /// Assembles the system at the iterate and sets up the multigrid cycle on it (with
     /// self-contact's diagonal blocks), for the rest of the step.
     fn set_up_multigrid(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
@@ -516,6 +515,7 @@ impl Solver {
         s.multigrid_active = true;
     }
 
+    /// `hp = (M + h² (H + H_obstacles)) p` (kinematic rows zero).
     fn apply_newton_system(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
         if let Some(assembly) = s.assembly.as_ref().filter(|_| s.assembled_current) {
             assembly.matrix.multiply(&s.p, &mut s.hp);

@@ -52,10 +52,7 @@ pub fn run_scene(
     }
     let mut results = Vec::new();
     for &t in &counts {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(t)
-            .build()
-            .map_err(|e| format!("cannot start {t} threads: {e}"))?;
+        let pool = super::pool(Some(t))?;
         let r = pool
             .install(|| bench_scene(&loaded, frames))
             .map_err(|e| e.to_string())?;

@@ -1,9 +1,9 @@
 //! `pericloth live` and `pericloth run --replay`.
 
+use super::{pool, stop_on_ctrl_c};
 use pericloth::live::{self, LiveOptions};
 use std::net::IpAddr;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 
 /// Arguments of `pericloth live`.
@@ -34,34 +34,7 @@ pub struct LiveArgs {
     grab_stiffness: Option<f64>,
 }
 
-/// The worker threads of a simulation (`--threads`; default all cores). A simulation runs
-/// inside it (`install`), so that its parallel loops start on a worker: from outside the pool
-/// every loop would be handed over and waited for (the skirt's steps were 1.2× slower so).
-pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool, String> {
-    if threads == Some(0) {
-        return Err("--threads must be ≥ 1".into());
-    }
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.unwrap_or(0))
-        .build()
-        .map_err(|e| format!("cannot start {threads:?} threads: {e}"))
-}
-
-fn stop_on_ctrl_c() -> Arc<AtomicBool> {
-    let stop = Arc::new(AtomicBool::new(false));
-    let flag = stop.clone();
-    let _ = ctrlc::set_handler(move || {
-        if flag.swap(true, Ordering::SeqCst) {
-            std::process::exit(130);
-        }
-    });
-    stop
-}
-
 pub fn run(args: LiveArgs) -> Result<(), String> {
-    if args.threads == Some(0) {
-        return Err("--threads must be ≥ 1".into());
-    }
     if !args.bind.is_loopback() {
         eprintln!(
             "warning: listening on {} lets other machines reach the simulation (with the token)",
@@ -74,7 +47,7 @@ pub fn run(args: LiveArgs) -> Result<(), String> {
         port: args.port,
         out: args.out.clone(),
         grab_stiffness: args.grab_stiffness,
-        threads: args.threads,
+        pool: Arc::new(pool(args.threads)?),
         log: Arc::new(|line: &str| eprintln!("live: {line}")),
     };
     let summary = live::serve(

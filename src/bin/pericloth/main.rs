@@ -293,7 +293,7 @@ fn run(
         preview,
         certify,
     } = flags;
-    let pool = live::pool(threads)?;
+    let pool = pool(threads)?;
     let (loaded, checkpoint) = match (&resume, scene_name) {
         (Some(dir), _) => {
             let (loaded, ck) = run_module::load_resume(dir).map_err(|e| e.to_string())?;
@@ -306,15 +306,7 @@ fn run(
         Some(dir) => dir.clone(),
         None => out.unwrap_or_else(|| PathBuf::from("out").join(&loaded.scene.name)),
     };
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        let _ = ctrlc::set_handler(move || {
-            if stop.swap(true, Ordering::SeqCst) {
-                std::process::exit(130);
-            }
-        });
-    }
+    let stop = stop_on_ctrl_c();
     let total = frames.unwrap_or(
         checkpoint
             .as_ref()
@@ -406,4 +398,31 @@ fn run(
         summary.out_dir.display()
     );
     Ok(())
+}
+
+/// The worker threads of a simulation (`--threads`; default all cores). A simulation runs
+/// inside it (`install`), so that its parallel loops start on a worker: from outside the pool
+/// every loop would be handed over and waited for (the skirt's steps were 1.2× slower so).
+pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool, String> {
+    if threads == Some(0) {
+        return Err("--threads must be ≥ 1".into());
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| match threads {
+            Some(n) => format!("cannot start {n} threads: {e}"),
+            None => format!("cannot start the worker threads: {e}"),
+        })
+}
+
+fn stop_on_ctrl_c() -> Arc<AtomicBool> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let _ = ctrlc::set_handler(move || {
+        if flag.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+    });
+    stop
 }
