@@ -152,7 +152,11 @@ impl ModelBuilder {
 
     /// Drives `vertices` (global indices) by `motion`; a fixed motion pins them.
     pub fn add_handle(&mut self, vertices: Vec<u32>, motion: RigidMotion) -> &mut Self {
-        self.handles.push(Handle { vertices, motion });
+        self.handles.push(Handle {
+            vertices,
+            motion,
+            targets: None,
+        });
         self
     }
 

@@ -54,6 +54,20 @@ pub struct Handle {
     pub vertices: Vec<u32>,
     /// Their motion, applied to their t = 0 positions.
     pub motion: RigidMotion,
+    /// Positions set from outside between steps (the Python API's handle targets), one per
+    /// vertex: prescribed from the next step on in place of `motion`, reached at its end along
+    /// the same swept path as a scripted motion.
+    pub targets: Option<Vec<Vec3>>,
+}
+
+impl Handle {
+    /// The prescribed position of its `k`-th vertex at time `t`, from its t = 0 position `p0`.
+    pub fn position(&self, k: usize, p0: Vec3, t: Real) -> Vec3 {
+        match &self.targets {
+            Some(targets) => targets[k],
+            None => self.motion.apply(p0, t),
+        }
+    }
 }
 
 /// Everything that does not change during a simulation (SoA, indices are global vertex ids).
@@ -183,9 +197,9 @@ impl Model {
         t: Real,
     ) -> impl Iterator<Item = (usize, Vec3)> + 'a {
         self.handles.iter().flat_map(move |h| {
-            h.vertices.iter().map(move |&v| {
+            h.vertices.iter().enumerate().map(move |(k, &v)| {
                 let v = v as usize;
-                (v, h.motion.apply(initial[v], t))
+                (v, h.position(k, initial[v], t))
             })
         })
     }

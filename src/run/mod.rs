@@ -5,7 +5,9 @@
 //! (a diverging run stops with an error naming the frame and the vertex). No printing here:
 //! progress goes to a callback.
 
+pub mod check;
 pub mod checkpoint;
+pub mod simulation;
 
 use crate::contact::certify;
 use crate::error::{Error, Result};

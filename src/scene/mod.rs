@@ -69,16 +69,22 @@ pub fn load_value(name_or_path: &str) -> Result<(Value, String, PathBuf)> {
         let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
         (text, path.display().to_string(), base)
     };
-    let scene_value: Value = Value::Table(
-        text.parse::<toml::Table>()
-            .map_err(|e| Error::Scene(format!("{source}: {e}")))?,
-    );
-    Ok((scene_value, source, base_dir))
+    Ok((parse_text(&text, &source)?, source, base_dir))
 }
 
-/// Applies the quality preset and the overrides to a parsed scene and checks it.
+/// A scene given as TOML text (not a file): parsed, with `source` naming it in messages.
+/// Relative mesh paths of such a scene start from the working directory.
+pub fn parse_text(text: &str, source: &str) -> Result<Value> {
+    Ok(Value::Table(
+        text.parse::<toml::Table>()
+            .map_err(|e| Error::Scene(format!("{source}: {e}")))?,
+    ))
+}
+
+/// Applies the quality preset and the overrides (`key=value`, as `--set`) to a parsed scene
+/// and checks it.
 pub fn resolve(
-    mut value: Value,
+    value: Value,
     source: &str,
     overrides: &[String],
     base_dir: PathBuf,
@@ -87,6 +93,17 @@ pub fn resolve(
     for o in overrides {
         assignments.push(overrides::parse_assignment(o).map_err(Error::Scene)?);
     }
+    resolve_assignments(value, source, assignments, base_dir)
+}
+
+/// [`resolve`] with the overrides already parsed: dotted keys and TOML values (the key
+/// `quality` picks the preset).
+pub fn resolve_assignments(
+    mut value: Value,
+    source: &str,
+    assignments: Vec<(String, Value)>,
+    base_dir: PathBuf,
+) -> Result<LoadedScene> {
     // the quality preset first, so that explicit overrides win over it
     let requested = assignments
         .iter()
@@ -221,6 +238,8 @@ pub struct BuiltMembrane {
     pub layer: usize,
     /// Its triangles in [`BuiltScene::triangles`].
     pub triangles: std::ops::Range<usize>,
+    /// Its vertices in the model (contiguous).
+    pub vertices: std::ops::Range<usize>,
 }
 
 impl BuiltScene {
@@ -238,20 +257,22 @@ impl BuiltScene {
     pub fn initial_intersections(&self) -> Vec<(u32, u32)> {
         certify::intersecting_pairs(&self.state.positions, &self.triangles)
     }
+}
 
-    fn describe_triangle(&self, t: u32) -> String {
-        match self.locate_triangle(t as usize) {
-            Some((m, local))
-                if self
-                    .membranes
-                    .iter()
-                    .any(|o| o.spec == m.spec && o.layer > 0) =>
-            {
-                format!("membrane {} layer {} triangle {local}", m.spec, m.layer)
-            }
-            Some((m, local)) => format!("membrane {} triangle {local}", m.spec),
-            None => format!("triangle {t}"),
-        }
+/// A triangle of the model (index in [`BuiltScene::triangles`]) for messages: its membrane,
+/// layer and index within that membrane's mesh.
+fn describe_triangle(membranes: &[BuiltMembrane], t: u32) -> String {
+    let Some(m) = membranes
+        .iter()
+        .find(|m| m.triangles.contains(&(t as usize)))
+    else {
+        return format!("triangle {t}");
+    };
+    let local = t as usize - m.triangles.start;
+    if membranes.iter().any(|o| o.spec == m.spec && o.layer > 0) {
+        format!("membrane {} layer {} triangle {local}", m.spec, m.layer)
+    } else {
+        format!("membrane {} triangle {local}", m.spec)
     }
 }
 
@@ -287,6 +308,7 @@ impl LoadedScene {
                     spec: m,
                     layer: k,
                     triangles: triangle_count..triangle_count + mesh.triangles.len(),
+                    vertices: range.clone(),
                 });
                 triangle_count += mesh.triangles.len();
                 for (h, handle) in spec.handles.iter().enumerate() {
@@ -337,19 +359,36 @@ impl LoadedScene {
     /// index within that membrane's mesh) and the scene; with `"allow"`, or with self-contact
     /// off, it is a warning to show.
     pub fn check_initial_intersections(&self, built: &BuiltScene) -> Result<InitialCheck> {
-        let pairs = built.initial_intersections();
+        self.check_intersections(
+            &built.membranes,
+            &built.triangles,
+            &built.state.positions,
+            "the initial meshes",
+        )
+    }
+
+    /// [`check_initial_intersections`](Self::check_initial_intersections) for any positions of
+    /// the built model's membranes (`what` names them in the message, e.g. "the positions
+    /// set"): the same error or warning.
+    pub fn check_intersections(
+        &self,
+        membranes: &[BuiltMembrane],
+        triangles: &[[u32; 3]],
+        positions: &[Vec3],
+        what: &str,
+    ) -> Result<InitialCheck> {
+        let pairs = certify::intersecting_pairs(positions, triangles);
         let Some(&(a, b)) = pairs.first() else {
             return Ok(InitialCheck::Clean);
         };
         let contact = &self.scene.solver.contact;
         let what = format!(
-            "{}: the initial meshes intersect: {} intersecting triangle pair{}, the first \
-             {} and {}",
+            "{}: {what} intersect: {} intersecting triangle pair{}, the first {} and {}",
             self.label(),
             pairs.len(),
             if pairs.len() == 1 { "" } else { "s" },
-            built.describe_triangle(a),
-            built.describe_triangle(b)
+            describe_triangle(membranes, a),
+            describe_triangle(membranes, b)
         );
         match (contact.enabled, contact.initial_intersections) {
             (true, InitialIntersections::Error) => Err(Error::Scene(format!(

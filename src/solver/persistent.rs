@@ -40,6 +40,24 @@ impl Solver {
         }
     }
 
+    /// Forgets what was carried over from earlier steps — self-contact's certified
+    /// configuration and broad phase, `newton-pcg`'s previous velocities, the descent's step
+    /// length — as a new solver has it, for a [`State`] that did not come from the last step
+    /// (positions set from outside). The t = 0 positions the handles move are kept.
+    ///
+    /// [`State`]: crate::model::State
+    pub fn forget_history(&mut self, model: &crate::model::Model) {
+        let params = &self.params;
+        self.self_contact = super::SelfContact::new(
+            model,
+            &params.contact,
+            params.time_step,
+            !params.method.has_contact_potential(),
+        );
+        self.previous_velocities.clear();
+        self.acceleration = Default::default();
+    }
+
     /// Continues from a saved [`PersistentState`] of a solver of the same model and settings.
     /// Refuses, changing nothing, one that does not fit (self-contact on in one and off in the
     /// other, other sizes).

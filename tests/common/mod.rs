@@ -191,3 +191,20 @@ pub fn kill_browser(child: &mut std::process::Child) {
         .status();
     let _ = child.wait();
 }
+
+/// Debian's Blender (`tests/blender.rs`, `tools/blender/import_run.py`).
+pub const BLENDER: &str = "/usr/bin/blender";
+
+/// Whether Blender is installed; where it is not, a test skips with a notice, unless
+/// `PERICLOTH_REQUIRE_BLENDER` is set (CI), where the missing program fails the test.
+pub fn blender_available() -> bool {
+    if std::path::Path::new(BLENDER).exists() {
+        return true;
+    }
+    assert!(
+        std::env::var_os("PERICLOTH_REQUIRE_BLENDER").is_none(),
+        "{BLENDER} is missing and PERICLOTH_REQUIRE_BLENDER is set"
+    );
+    println!("SKIPPED: blender is not installed (apt-get install --no-install-recommends blender)");
+    false
+}
