@@ -140,7 +140,7 @@ def run_one(
     try:
         started = time.perf_counter()
         sim = Simulation(scene.with_overrides(dict(params)), threads=threads)
-        sim.run(work / "run", frames=frames, certify=certify)
+        sim.run(work / "run", frames=frames, certify=certify, progress=False)
         wall = time.perf_counter() - started
         lines = [
             json.loads(line)
@@ -177,13 +177,25 @@ def _format(value: Any) -> str:
     return str(value)
 
 
-def read_summary(out_dir: Union[str, os.PathLike]) -> list[dict[str, str]]:
-    """The rows of a sweep's ``summary.csv`` (values as text; empty when there is none)."""
+def _parse(text: str) -> Any:
+    """A summary cell back as the value it was written from (numbers, lists; empty: None)."""
+    if text == "":
+        return None
+    if text in ("inf", "-inf", "nan"):
+        return float(text)
+    try:
+        return json.loads(text)
+    except ValueError:
+        return text
+
+
+def read_summary(out_dir: Union[str, os.PathLike]) -> list[dict[str, Any]]:
+    """The rows of a sweep's ``summary.csv`` (numbers as numbers; empty when there is none)."""
     path = Path(out_dir) / SUMMARY_CSV
     if not path.exists():
         return []
     with path.open(newline="") as f:
-        return list(csv.DictReader(f))
+        return [{k: _parse(v) for k, v in row.items()} for row in csv.DictReader(f)]
 
 
 def _write_summary(out_dir: Path, keys: list[str], rows: list[dict[str, Any]]) -> None:

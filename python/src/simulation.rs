@@ -111,8 +111,8 @@ impl Simulation {
     /// Writes the scene's run into `out_dir` exactly as `pericloth run SCENE --out OUT_DIR
     /// [--frames N] [--certify]` does (same files, bit for bit but for timings), then holds
     /// its last frame's state. Only from the scene's start (a new simulation). `progress`:
-    /// True prints a line per frame to stderr, or a callable `progress(stats: dict,
-    /// frames: int)` is called after every frame. Ctrl-C stops the run after the frame being
+    /// True (the default, also None) prints the frame count to stderr, False nothing, and a
+    /// callable `progress(stats: dict, frames: int)` is called after every frame. Ctrl-C stops the run after the frame being
     /// computed (its outputs stay complete and resumable) and raises `KeyboardInterrupt`.
     /// Returns `{"frames", "interrupted", "wall_seconds", "vertices", "out_dir", "warnings"}`.
     #[pyo3(signature = (out_dir, frames = None, certify = false, progress = None))]
@@ -134,9 +134,11 @@ impl Simulation {
             .as_ref()
             .filter(|p| p.is_callable())
             .map(|p| p.clone().unbind());
+        // not given (None) is the default, True
         let print = match &progress {
             Some(p) if !p.is_callable() => p.is_truthy()?,
-            _ => false,
+            Some(_) => false,
+            None => true,
         };
         let stop = AtomicBool::new(false);
         let callback_error: std::sync::Mutex<Option<PyErr>> = Default::default();

@@ -74,10 +74,13 @@ def test_the_gil_is_released_while_stepping():
     counter = threading.Thread(target=count)
     counter.start()
     started = time.perf_counter()
-    sim.advance(3)
+    frames = 0
+    while time.perf_counter() - started < 0.5:
+        sim.advance(1)
+        frames += 1
     elapsed = time.perf_counter() - started
     done.set()
     counter.join()
-    # the counter kept running through the steps (with the GIL held it would stall)
-    assert elapsed > 0.05
-    assert ticks > 0.3 * elapsed / 0.0011, (ticks, elapsed)
+    # the counter kept running through the steps: with the GIL held it would tick about once
+    # per call (frames), not once per millisecond
+    assert ticks > max(0.3 * elapsed / 0.0011, 3 * frames), (ticks, elapsed, frames)

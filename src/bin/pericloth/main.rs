@@ -18,9 +18,18 @@ mod live;
 mod render;
 mod reproduce;
 
+/// `pericloth --version`: the version and the commit it was built from (the Python package's
+/// tests check that the CLI they compare with is the same build).
+const VERSION_LINE: &str = concat!(
+    env!("CARGO_PKG_VERSION"),
+    " (commit ",
+    env!("PERICLOTH_GIT_COMMIT"),
+    ")"
+);
+
 /// Projective peridynamic simulation of hyperelastic membranes (cloth, thin shells).
 #[derive(Parser)]
-#[command(name = "pericloth", version, about, long_about = None)]
+#[command(name = "pericloth", version = VERSION_LINE, about, long_about = None)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
