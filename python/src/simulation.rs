@@ -13,6 +13,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::RecvTimeoutError;
 use std::sync::Arc;
 use std::time::Duration;
 
@@ -60,6 +61,66 @@ fn stats_dict<'py>(py: Python<'py>, s: &pericloth::io::FrameStats) -> PyResult<B
     py.import("json")?.call_method1("loads", (line,))
 }
 
+/// Runs `f` in `pool` with the GIL released, on a scoped thread, while this thread handles
+/// Python's signals (they are only handled on the main thread) every 20 ms: a signal sets
+/// `stop`, which `f` polls, and its error (`KeyboardInterrupt`) comes back beside `f`'s result.
+fn interruptible<T: Send>(
+    py: Python<'_>,
+    pool: &rayon::ThreadPool,
+    stop: &AtomicBool,
+    f: impl FnOnce() -> T + Send,
+) -> (T, Option<PyErr>) {
+    let mut interrupted = None;
+    let value = py.detach(|| {
+        std::thread::scope(|scope| {
+            let (done, finished) = std::sync::mpsc::channel();
+            let worker = scope.spawn(move || {
+                let value = pool.install(f);
+                let _ = done.send(());
+                value
+            });
+            while let Err(RecvTimeoutError::Timeout) = finished.recv_timeout(SIGNAL_POLL) {
+                if interrupted.is_none() {
+                    if let Err(e) = Python::attach(|py| py.check_signals()) {
+                        interrupted = Some(e);
+                        stop.store(true, Ordering::Relaxed);
+                    }
+                }
+            }
+            worker.join().expect("the simulation thread does not panic")
+        })
+    });
+    (value, interrupted)
+}
+
+/// How often a long call checks for Ctrl-C.
+const SIGNAL_POLL: Duration = Duration::from_millis(20);
+
+/// Whether `sys.stderr` is a terminal.
+fn is_terminal(py: Python<'_>) -> bool {
+    py.import("sys")
+        .and_then(|sys| sys.getattr("stderr"))
+        .and_then(|e| e.call_method0("isatty"))
+        .and_then(|t| t.is_truthy())
+        .unwrap_or(false)
+}
+
+/// `run`'s default progress on `sys.stderr`: one line rewritten per frame on a terminal,
+/// otherwise (logs) a line at every tenth of the run and at its end.
+fn print_progress(py: Python<'_>, frame: usize, total: usize) -> PyResult<()> {
+    let line = if is_terminal(py) {
+        format!("\rpericloth: frame {frame}/{total}")
+    } else if frame == total || frame % total.div_ceil(10).max(1) == 0 {
+        format!("pericloth: frame {frame}/{total}\n")
+    } else {
+        return Ok(());
+    };
+    py.import("sys")?
+        .getattr("stderr")?
+        .call_method1("write", (line,))
+        .map(|_| ())
+}
+
 impl Simulation {
     /// Runs `f` on this simulation in its pool with the GIL released.
     fn detached<T: Send>(&mut self, py: Python<'_>, f: impl FnOnce(&mut Inner) -> T + Send) -> T {
@@ -97,15 +158,16 @@ impl Simulation {
         self.last_report(py).map(|r| r.expect("a step was taken"))
     }
 
-    /// Advances `frames` output frames (`steps_per_frame` steps each). Ctrl-C stops it between
-    /// two steps with `KeyboardInterrupt` (the steps taken are kept).
+    /// Advances `frames` output frames (`steps_per_frame` steps each), all in one call into
+    /// the pool. Ctrl-C stops it between two steps with `KeyboardInterrupt` (the steps taken
+    /// are kept).
     #[pyo3(signature = (frames = 1))]
     fn advance(&mut self, py: Python<'_>, frames: usize) -> PyResult<()> {
-        for _ in 0..frames * self.inner.steps_per_frame() {
-            self.detached(py, |s| s.step().map(|_| ())).map_err(to_py)?;
-            py.check_signals()?;
-        }
-        Ok(())
+        let stop = AtomicBool::new(false);
+        let (pool, inner) = (&self.pool, &mut self.inner);
+        let (result, interrupted) = interruptible(py, pool, &stop, || inner.advance(frames, &stop));
+        result.map_err(to_py)?;
+        interrupted.map_or(Ok(()), Err)
     }
 
     /// Writes the scene's run into `out_dir` exactly as `pericloth run SCENE --out OUT_DIR
@@ -151,10 +213,7 @@ impl Simulation {
                 let result = if let Some(cb) = &callback {
                     stats_dict(py, stats).and_then(|d| cb.call1(py, (d, total)).map(|_| ()))
                 } else {
-                    let line = format!("\rpericloth: frame {}/{total}", stats.frame);
-                    py.import("sys")
-                        .and_then(|sys| sys.getattr("stderr"))
-                        .and_then(|e| e.call_method1("write", (line,)).map(|_| ()))
+                    print_progress(py, stats.frame, total)
                 };
                 if let Err(e) = result {
                     *callback_error.lock().unwrap() = Some(e);
@@ -162,25 +221,10 @@ impl Simulation {
                 }
             });
         };
-        let mut interrupted: Option<PyErr> = None;
-        let result = py.detach(|| {
-            std::thread::scope(|scope| {
-                let worker =
-                    scope.spawn(|| pool.install(|| inner.run(&options, &stop, &mut on_frame)));
-                // signals are handled on this (the main) thread: poll them while the run goes
-                while !worker.is_finished() {
-                    std::thread::sleep(Duration::from_millis(20));
-                    if interrupted.is_none() {
-                        if let Err(e) = Python::attach(|py| py.check_signals()) {
-                            interrupted = Some(e);
-                            stop.store(true, Ordering::Relaxed);
-                        }
-                    }
-                }
-                worker.join().expect("the run thread does not panic")
-            })
+        let (result, interrupted) = interruptible(py, pool, &stop, || {
+            inner.run(&options, &stop, &mut on_frame)
         });
-        if print {
+        if print && is_terminal(py) {
             let sys = py.import("sys")?;
             sys.getattr("stderr")?.call_method1("write", ("\n",))?;
         }
