@@ -20,11 +20,27 @@ fn default_n() -> i32 {
     3
 }
 
+/// `x^e` for the exponents of A₃ as plain products, the same roundings as `powi`'s
+/// square-and-multiply (`x·x²`, `1/x²`, …; tested bit for bit), so the paper's `n = 3` costs no
+/// runtime-exponent call; other exponents through `powi`.
+#[inline(always)]
+fn power(x: Real, e: i32) -> Real {
+    match e {
+        2 => x * x,
+        3 => x * (x * x),
+        4 => (x * x) * (x * x),
+        -2 => 1.0 / (x * x),
+        -3 => 1.0 / (x * (x * x)),
+        -4 => 1.0 / ((x * x) * (x * x)),
+        _ => x.powi(e),
+    }
+}
+
 impl Stretching {
     #[inline]
     fn a_n(&self, s: Real) -> Real {
         let n = self.n as Real;
-        ((s.powi(self.n + 1) - 1.0) / (n + 1.0) + (s.powi(1 - self.n) - 1.0) / (n - 1.0)) / n
+        ((power(s, self.n + 1) - 1.0) / (n + 1.0) + (power(s, 1 - self.n) - 1.0) / (n - 1.0)) / n
     }
 
     /// Ψ = s₀ Σ A_n(λ_m), Eq. 38.
@@ -36,7 +52,7 @@ impl Stretching {
     /// printed `λ⁻³` in the positive part is a typo for `λ³`).
     pub fn split_stress(&self, s: Vec3) -> SplitStress {
         let n = self.n as Real;
-        let pow = |v: Vec3, e: i32| Vec3::new(v.x.powi(e), v.y.powi(e), v.z.powi(e));
+        let pow = |v: Vec3, e: i32| Vec3::new(power(v.x, e), power(v.y, e), power(v.z, e));
         SplitStress {
             plus: self.s0 / n * pow(s, self.n),
             minus: -self.s0 / n * pow(s, -self.n),
@@ -45,7 +61,37 @@ impl Stretching {
 
     /// `∂P̂/∂λ = s₀ (λⁿ⁻¹ + λ⁻ⁿ⁻¹)`.
     pub fn principal_stiffness(&self, s: Vec3) -> Vec3 {
-        let f = |l: Real| self.s0 * (l.powi(self.n - 1) + l.powi(-self.n - 1));
+        let f = |l: Real| self.s0 * (power(l, self.n - 1) + power(l, -self.n - 1));
         Vec3::new(f(s.x), f(s.y), f(s.z))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The products give `powi`'s results bit for bit (so frames do not change with them).
+    #[test]
+    fn power_is_powi_bit_for_bit() {
+        let mut seed = 7_u64;
+        for _ in 0..200_000 {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            // stretches 0.05–20 and arbitrary bit patterns of positive doubles
+            let u = (seed >> 11) as f64 / (1u64 << 53) as f64;
+            let x = if seed & 1 == 0 {
+                0.05 * 400f64.powf(u)
+            } else {
+                f64::from_bits((seed >> 2) & 0x7fef_ffff_ffff_ffff)
+            };
+            for e in -6..=6 {
+                let (a, b) = (power(x, e), x.powi(std::hint::black_box(e)));
+                assert!(
+                    a.to_bits() == b.to_bits() || (a.is_nan() && b.is_nan()),
+                    "{x}^{e}: {a} vs {b}"
+                );
+            }
+        }
     }
 }

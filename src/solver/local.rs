@@ -11,7 +11,7 @@ use crate::model::Model;
 use rayon::prelude::*;
 
 /// The obstacle a vertex touched in the last projection.
-#[derive(Clone, Copy, Debug, Default)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ObstacleContact {
     /// Obstacle index + 1 (0: none).
     pub obstacle: u32,
@@ -105,6 +105,44 @@ fn project_vertex(model: &Model, xi: Real, p: &mut Vec3, t: Real) -> ObstacleCon
     contact
 }
 
+/// Per free vertex, how far it can move from `start` within the step without any obstacle
+/// deciding anything in [`project_obstacles_swept`] (no contact along the path, none at its
+/// end): `min_k (d_k(start) − (thickness_k + ξ) − 2 tol_k) / L_k` over the obstacles, with
+/// `tol_k` the advancement tolerance (above the touching tolerance) and `L_k` the distance's
+/// Lipschitz bound. Only for fixed obstacles (0 for every vertex where one moves: a moving
+/// obstacle can come to the vertex); kinematic vertices get 0. One distance per vertex and
+/// obstacle, once per step, against several per iteration.
+pub fn obstacle_free_reach(model: &Model, start: &[Vec3], reach: &mut Vec<Real>) {
+    reach.clear();
+    reach.resize(start.len(), 0.0);
+    if model.obstacles.is_empty() {
+        reach.fill(Real::INFINITY);
+        return;
+    }
+    if model.obstacles.iter().any(|o| !o.motion.is_fixed()) {
+        return;
+    }
+    reach.par_iter_mut().enumerate().for_each(|(i, r)| {
+        if model.kinematic[i] {
+            return;
+        }
+        let xi = model.membrane(i).thickness;
+        *r = model
+            .obstacles
+            .iter()
+            .map(|o| {
+                let clearance = o.thickness + xi;
+                let (d, _) = o.distance_at(start[i], 0.0);
+                let gap = d - xi - 2.0 * advancement_tolerance(clearance);
+                (gap / o.shape.lipschitz()).max(0.0)
+            })
+            .fold(Real::INFINITY, Real::min);
+        if !r.is_finite() {
+            *r = 0.0; // a failed evaluation decides nothing
+        }
+    });
+}
+
 /// Swept (continuous) obstacle projection: like [`project_obstacles`], but a free vertex that
 /// moves from `start[i]` (time `t0`, the step's start) to `y[i]` (time `t1`) and reaches a
 /// thickened obstacle on the way ([`Obstacle::first_contact`](crate::model::Obstacle::first_contact), the earliest over all obstacles) is first
@@ -122,9 +160,14 @@ fn project_vertex(model: &Model, xi: Real, p: &mut Vec3, t: Real) -> ObstacleCon
 /// ([`ObstacleFrame`]); per vertex, obstacles whose bounding box is out of reach are skipped and
 /// only the parts of a compound that can be the closest near the vertex are evaluated
 /// ([`PartCull`]). The result is bit-identical to [`project_obstacles_swept_reference`].
+///
+/// A vertex that moved less than its `reach` ([`obstacle_free_reach`]; an empty `reach`: none)
+/// from `start` is left alone: for it the projection provably changes nothing and records no
+/// contact, so skipping it keeps the result bit-identical.
 pub fn project_obstacles_swept(
     model: &Model,
     start: &[Vec3],
+    reach: &[Real],
     y: &mut [Vec3],
     contacts: &mut [ObstacleContact],
     t0: Real,
@@ -147,7 +190,7 @@ pub fn project_obstacles_swept(
         .enumerate()
         .for_each(|(i, (p, c))| {
             *c = ObstacleContact::default();
-            if model.kinematic[i] {
+            if model.kinematic[i] || reach.get(i).is_some_and(|&r| (*p - start[i]).length() < r) {
                 return;
             }
             let xi = model.membrane(i).thickness;
@@ -513,7 +556,7 @@ mod tests {
             let model = model_with(shape, RigidMotion::fixed());
             let (start, mut y) = shot(&model);
             let mut contacts = vec![ObstacleContact::default(); y.len()];
-            project_obstacles_swept(&model, &start, &mut y, &mut contacts, 0.0, H);
+            project_obstacles_swept(&model, &start, &[], &mut y, &mut contacts, 0.0, H);
             let o = &model.obstacles[0];
             for (i, p) in y.iter().enumerate() {
                 let gap = o.distance_at(*p, H).0 - XI;
@@ -554,7 +597,7 @@ mod tests {
             contacts.iter().all(|c| c.obstacle == 0),
             "the box is past them at t1"
         );
-        project_obstacles_swept(&model, &start, &mut y, &mut contacts, 0.0, H);
+        project_obstacles_swept(&model, &start, &[], &mut y, &mut contacts, 0.0, H);
         let top = -0.05 + 12.0 * H + 0.002;
         for p in &y {
             assert!((p.y - (top + XI)).abs() < 0.2 * XI, "carried on top: {p}");
@@ -570,7 +613,7 @@ mod tests {
             .iter()
             .map(|p| *p + Vec3::new(0.01, -0.001, 0.0))
             .collect();
-        project_obstacles_swept(&model, &start, &mut y, &mut contacts, 0.0, H);
+        project_obstacles_swept(&model, &start, &[], &mut y, &mut contacts, 0.0, H);
         for (p, s) in y.iter().zip(&start) {
             assert!(
                 (p.x - s.x - 0.01).abs() < 1e-9 && (p.y - s.y).abs() < 1e-9,
@@ -587,7 +630,7 @@ mod tests {
         );
         let (start, mut y) = shot(&model);
         let before = y.clone();
-        project_obstacles_swept(&model, &start, &mut y, &mut contacts, 0.0, H);
+        project_obstacles_swept(&model, &start, &[], &mut y, &mut contacts, 0.0, H);
         assert_eq!(y, before);
         assert!(contacts.iter().all(|c| c.obstacle == 0));
     }
@@ -632,7 +675,7 @@ mod tests {
             let (mut a, mut b) = (y.clone(), y.clone());
             let mut ca = vec![ObstacleContact::default(); y.len()];
             let mut cb = ca.clone();
-            project_obstacles_swept(&model, &start, &mut a, &mut ca, t0, t1);
+            project_obstacles_swept(&model, &start, &[], &mut a, &mut ca, t0, t1);
             project_obstacles_swept_reference(&model, &start, &mut b, &mut cb, t0, t1);
             assert_eq!(a, b, "{motion:?}");
             // the centre vertex heads straight at the small sphere
@@ -650,6 +693,81 @@ mod tests {
             assert_eq!(ca[4].obstacle, 1, "{motion:?}");
             assert!(ca[4].normal.y < -0.5, "{motion:?}: {}", ca[4].normal);
         }
+    }
+
+    /// Skipping the vertices that moved less than their obstacle-free reach changes nothing:
+    /// on the cloth-over-ball's states over its first steps, with iterates pushed by up to 0.6 m,
+    /// 3 cm or 3 mm in random directions (into the ball and the ground, past it, along it), the positions
+    /// and contacts are bit for bit those of the uncached reference, while most vertices of
+    /// the falling cloth are skipped; a moving obstacle gives every vertex a reach of 0.
+    #[test]
+    fn skipping_vertices_out_of_every_obstacles_reach_changes_nothing() {
+        use crate::solver::Solver;
+        let loaded = crate::scene::load(
+            "cloth-over-ball",
+            &[
+                "quality=ci".to_string(),
+                "membrane.transform.translate=[0.0, 0.255, 0.0]".into(),
+            ],
+        )
+        .unwrap();
+        let built = loaded.build().unwrap();
+        let model = &built.model;
+        let mut state = built.state.clone();
+        let mut solver = Solver::new(model, loaded.scene.solver_params(), &state);
+        let (mut skipped, mut projected, mut reach) = (0, 0, Vec::new());
+        let mut seed = 12345_u64;
+        let mut random = move || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+        };
+        for step in 0..30 {
+            let (t0, t1) = (state.time, state.time + H);
+            obstacle_free_reach(model, &state.positions, &mut reach);
+            let scale = [0.6, 0.03, 0.003][step % 3];
+            let y: Vec<Vec3> = state
+                .positions
+                .iter()
+                .map(|p| *p + Vec3::new(random(), random() - 0.3, random()) * scale)
+                .collect();
+            let (mut a, mut b) = (y.clone(), y.clone());
+            let mut ca = vec![ObstacleContact::default(); y.len()];
+            let mut cb = ca.clone();
+            project_obstacles_swept(model, &state.positions, &reach, &mut a, &mut ca, t0, t1);
+            project_obstacles_swept_reference(model, &state.positions, &mut b, &mut cb, t0, t1);
+            let differ = (0..y.len()).find(|&i| a[i] != b[i] || ca[i] != cb[i]);
+            assert!(
+                differ.is_none(),
+                "step {step}, vertex {differ:?}: {:?} vs the reference's {:?}",
+                differ.map(|i| (a[i], ca[i])),
+                differ.map(|i| (b[i], cb[i]))
+            );
+            for (i, p) in y.iter().enumerate() {
+                if (*p - state.positions[i]).length() < reach[i] {
+                    skipped += 1;
+                } else {
+                    projected += 1;
+                }
+            }
+            solver.step(model, &mut state).unwrap();
+        }
+        assert!(projected > 1000, "{projected} vertices were projected");
+        assert!(skipped > 1000, "{skipped} vertices were skipped");
+        // a moving obstacle can come to any vertex
+        let moving = model_with(
+            Shape::Sphere {
+                center: Vec3::ZERO,
+                radius: 0.1,
+            },
+            RigidMotion {
+                velocity: Vec3::new(0.0, 1.0, 0.0),
+                ..Default::default()
+            },
+        );
+        obstacle_free_reach(&moving, &moving.rest_positions, &mut reach);
+        assert!(reach.iter().all(|&r| r == 0.0));
     }
 
     /// The solver's swept obstacle projection (transforms cached per call, far obstacles and
@@ -693,7 +811,7 @@ mod tests {
                     let (mut a, mut b) = (y.clone(), y.clone());
                     let mut ca = vec![ObstacleContact::default(); n];
                     let mut cb = ca.clone();
-                    project_obstacles_swept(model, &start, &mut a, &mut ca, t0, t1);
+                    project_obstacles_swept(model, &start, &[], &mut a, &mut ca, t0, t1);
                     project_obstacles_swept_reference(model, &start, &mut b, &mut cb, t0, t1);
                     for i in 0..n {
                         let at = format!("step {step}, scale {scale}, pull {pull}: vertex {i}");

@@ -251,6 +251,9 @@ pub struct Solver {
     attachments: Vec<attachment::Attachment>,
     /// The step's inertia weights `m'_i`: the masses, with the attachments folded in.
     inertia: Vec<Real>,
+    /// Per vertex, how far it may move from the step's start before an obstacle can matter
+    /// ([`local::obstacle_free_reach`]; empty where the method projects only once a step).
+    obstacle_reach: Vec<Real>,
 }
 
 impl Solver {
@@ -287,6 +290,7 @@ impl Solver {
             final_residual: Vec::new(),
             attachments: Vec::new(),
             inertia: model.masses.clone(),
+            obstacle_reach: Vec::new(),
         }
     }
 
@@ -470,6 +474,10 @@ impl Solver {
             self.extrapolate_start(model, state);
         }
         self.guess.clone_from(&self.iterate);
+        if !self.params.method.has_obstacle_barrier() {
+            // the iterations project every time: find once who is out of every obstacle's reach
+            local::obstacle_free_reach(model, &state.positions, &mut self.obstacle_reach);
+        }
         self.project_obstacles(model, state, t1);
         if self.params.method.has_obstacle_barrier() {
             self.keep_clear_predictions(model, state, t1);
@@ -660,6 +668,7 @@ impl Solver {
         local::project_obstacles_swept(
             model,
             &state.positions,
+            &self.obstacle_reach,
             &mut self.iterate,
             &mut self.contacts,
             state.time,
@@ -693,6 +702,7 @@ impl Solver {
             + size_of_val(self.inverse_diagonal.as_slice())
             + size_of_val(self.product.as_slice())
             + size_of_val(self.contacts.as_slice())
+            + size_of_val(self.obstacle_reach.as_slice())
     }
 
     /// `ỹ`; kinematic vertices get their prescribed position at `t1`.
