@@ -132,14 +132,24 @@ pub const CHROMIUM: &str = "/usr/bin/chromium";
 /// Whether Chromium is installed; where it is not, a test skips with a notice, unless
 /// `PERICLOTH_REQUIRE_CHROMIUM` is set (CI), where the missing browser fails the test.
 pub fn chromium_available() -> bool {
-    if std::path::Path::new(CHROMIUM).exists() {
+    program_available(
+        CHROMIUM,
+        "PERICLOTH_REQUIRE_CHROMIUM",
+        "apt-get install chromium",
+    )
+}
+
+/// Whether the program at `path` exists; where it does not, a test skips with a notice naming
+/// `install`, unless the environment variable `require` is set, where it fails.
+fn program_available(path: &str, require: &str, install: &str) -> bool {
+    if std::path::Path::new(path).exists() {
         return true;
     }
     assert!(
-        std::env::var_os("PERICLOTH_REQUIRE_CHROMIUM").is_none(),
-        "{CHROMIUM} is missing and PERICLOTH_REQUIRE_CHROMIUM is set"
+        std::env::var_os(require).is_none(),
+        "{path} is missing and {require} is set"
     );
-    println!("SKIPPED: {CHROMIUM} is not installed (apt-get install chromium)");
+    println!("SKIPPED: {path} is not installed ({install})");
     false
 }
 
@@ -198,13 +208,9 @@ pub const BLENDER: &str = "/usr/bin/blender";
 /// Whether Blender is installed; where it is not, a test skips with a notice, unless
 /// `PERICLOTH_REQUIRE_BLENDER` is set (CI), where the missing program fails the test.
 pub fn blender_available() -> bool {
-    if std::path::Path::new(BLENDER).exists() {
-        return true;
-    }
-    assert!(
-        std::env::var_os("PERICLOTH_REQUIRE_BLENDER").is_none(),
-        "{BLENDER} is missing and PERICLOTH_REQUIRE_BLENDER is set"
-    );
-    println!("SKIPPED: blender is not installed (apt-get install --no-install-recommends blender)");
-    false
+    program_available(
+        BLENDER,
+        "PERICLOTH_REQUIRE_BLENDER",
+        "apt-get install --no-install-recommends blender",
+    )
 }
