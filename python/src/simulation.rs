@@ -390,6 +390,12 @@ impl Simulation {
         self.inner.set_handle_target(h, t).map_err(to_py)
     }
 
+    /// Gives handle `h` its scripted motion back from the next step on (a handle moved
+    /// elsewhere returns to its scripted position within that step).
+    fn clear_handle_target(&mut self, h: usize) -> PyResult<()> {
+        self.inner.clear_handle_target(h).map_err(to_py)
+    }
+
     /// The last step's report as a dict (None before the first step): iterations, residuals
     /// (`force_residual` relative to the vertex weight, `solved`), contacts, timings [s].
     #[getter]

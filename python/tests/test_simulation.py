@@ -154,6 +154,12 @@ def test_handle_targets_drive_the_cloth():
     # the free cloth follows the handle
     free = np.setdiff1d(np.arange(sim.vertex_count), vertices)
     assert sim.positions[free, 2].mean() > sim.rest_positions[free, 2].mean() + 1e-3
+    # and the pin holds them where they started once the target is cleared
+    sim.clear_handle_target(0)
+    sim.step()
+    assert np.array_equal(sim.positions[vertices], start)
+    with pytest.raises(pericloth.SceneError, match="handle 3 does not exist"):
+        sim.clear_handle_target(3)
 
 
 def test_scene_errors_carry_the_cli_message():

@@ -183,6 +183,14 @@ impl Simulation {
         Ok(())
     }
 
+    /// Gives handle `h` its scripted motion back (from the next step on, at the time then: a
+    /// handle that was moved elsewhere returns to its scripted position within that step).
+    pub fn clear_handle_target(&mut self, h: usize) -> Result<()> {
+        self.handle(h)?;
+        self.model.handles[h].targets = None;
+        Ok(())
+    }
+
     fn handle(&self, h: usize) -> Result<&crate::model::Handle> {
         self.model.handles.get(h).ok_or_else(|| {
             Error::Scene(format!(
@@ -336,6 +344,7 @@ mod tests {
             .map(|&v| v as usize)
             .collect();
         let shift = Vec3::new(0.0, 0.0, 0.002);
+        let pinned: Vec<Vec3> = vertices.iter().map(|&v| sim.state().positions[v]).collect();
         let targets: Vec<Vec3> = vertices
             .iter()
             .map(|&v| sim.state().positions[v] + shift)
@@ -348,5 +357,11 @@ mod tests {
         // and they stay there
         sim.step().unwrap();
         assert_eq!(sim.state().positions[vertices[0]], targets[0]);
+        // until the scripted motion (a pin: where they started) takes over again
+        sim.clear_handle_target(0).unwrap();
+        sim.step().unwrap();
+        for (&v, p) in vertices.iter().zip(&pinned) {
+            assert_eq!(sim.state().positions[v], *p);
+        }
     }
 }
