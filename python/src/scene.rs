@@ -97,6 +97,14 @@ fn resolve(
     base_dir: PathBuf,
 ) -> PyResult<Scene> {
     let a = assignments(quality, overrides)?;
+    // absolute, so that a scene sent to another process (a sweep's workers) finds its meshes
+    // (a file in the working directory has the empty path as its parent)
+    let base_dir = if base_dir.as_os_str().is_empty() {
+        PathBuf::from(".")
+    } else {
+        base_dir
+    };
+    let base_dir = std::path::absolute(&base_dir).unwrap_or(base_dir);
     let loaded = scene::resolve_assignments(value, source, a, base_dir).map_err(to_py)?;
     Ok(Scene { loaded })
 }
@@ -193,7 +201,7 @@ impl Scene {
         self.loaded.source.clone()
     }
 
-    /// The directory relative mesh paths start from.
+    /// The directory relative mesh paths start from (absolute).
     #[getter]
     fn base_dir(&self) -> PathBuf {
         self.loaded.base_dir.clone()

@@ -195,3 +195,24 @@ def test_scenes_from_text_and_files_round_trip(tmp_path):
     import pickle
 
     assert pickle.loads(pickle.dumps(scene)).to_toml() == text
+    # a scene file's mesh path relative to it still resolves from another working directory
+    # (a sweep's worker): the base directory is absolute
+    import os
+
+    (tmp_path / "meshes").mkdir()
+    (tmp_path / "meshes" / "square.obj").write_text(
+        "v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3\nf 1 3 4\n")
+    (tmp_path / "square.toml").write_text(
+        'name = "square"\n[[membrane]]\n'
+        'mesh = { generator = "file", path = "meshes/square.obj" }\n'
+        'material = { model = "stretching", s0 = 500.0 }\n')
+    here = os.getcwd()
+    try:
+        os.chdir(tmp_path)
+        relative = pericloth.Scene.from_file("square.toml")
+    finally:
+        os.chdir(here)
+    assert relative.base_dir.is_absolute() and relative.base_dir == tmp_path
+    moved = pickle.loads(pickle.dumps(relative))
+    assert moved.base_dir == tmp_path
+    assert pericloth.Simulation(moved, threads=1).vertex_count == 4
