@@ -120,15 +120,14 @@ impl Scene {
         quality: Option<&str>,
         overrides: Option<&Bound<'_, PyDict>>,
     ) -> PyResult<Self> {
-        let Some(text) = scene::builtin::get(name) else {
+        let Some(loaded) = scene::load_builtin_value(name) else {
             return Err(SceneError::new_err(format!(
                 "`{name}` is not a built-in scene ({})",
                 scene::builtin::names().join(", ")
             )));
         };
-        let source = format!("built-in scene `{name}`");
-        let value = scene::parse_text(text, &source).map_err(to_py)?;
-        resolve(value, &source, quality, overrides, PathBuf::from("."))
+        let (value, source, base) = loaded.map_err(to_py)?;
+        resolve(value, &source, quality, overrides, base)
     }
 
     /// A scene file (TOML; relative mesh paths start from its directory).
@@ -145,8 +144,7 @@ impl Scene {
                 path.display()
             )));
         }
-        let (value, source, base) =
-            scene::load_value(&path.display().to_string()).map_err(to_py)?;
+        let (value, source, base) = scene::load_file_value(&path).map_err(to_py)?;
         resolve(value, &source, quality, overrides, base)
     }
 

@@ -139,12 +139,7 @@ impl Simulation {
         if threads == Some(0) {
             return Err(PyValueError::new_err("threads must be at least 1"));
         }
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads.unwrap_or(0))
-            .thread_name(|i| format!("pericloth-{i}"))
-            .build()
-            .map_err(|e| SceneError::new_err(format!("cannot start {threads:?} threads: {e}")))?;
-        let pool = Arc::new(pool);
+        let pool = Arc::new(pericloth::run::thread_pool(threads).map_err(SceneError::new_err)?);
         let loaded = scene.loaded.clone();
         let inner = py
             .detach(|| pool.install(|| Inner::new(loaded)))
@@ -174,8 +169,9 @@ impl Simulation {
     /// [--frames N] [--certify]` does (same files, bit for bit but for timings), then holds
     /// its last frame's state. Only from the scene's start (a new simulation). `progress`:
     /// True (the default, also None) prints the frame count to stderr, False nothing, and a
-    /// callable `progress(stats: dict, frames: int)` is called after every frame. Ctrl-C stops the run after the frame being
-    /// computed (its outputs stay complete and resumable) and raises `KeyboardInterrupt`.
+    /// callable `progress(stats: dict, frames: int)` is called after every frame. Ctrl-C stops
+    /// the run after the frame being computed (its outputs stay complete and resumable) and
+    /// raises `KeyboardInterrupt`.
     /// Returns `{"frames", "interrupted", "wall_seconds", "vertices", "out_dir", "warnings"}`.
     #[pyo3(signature = (out_dir, frames = None, certify = false, progress = None))]
     fn run<'py>(

@@ -94,6 +94,22 @@ impl Provenance {
     }
 }
 
+/// A rayon pool of `threads` workers (default: one per core) to run a simulation inside
+/// (`ThreadPool::install`: a step's parallel loops must start on a worker of the pool, see
+/// ARCHITECTURE.md, "Parallelism"). `Some(0)` is refused.
+pub fn thread_pool(threads: Option<usize>) -> std::result::Result<rayon::ThreadPool, String> {
+    if threads == Some(0) {
+        return Err("the thread count must be ≥ 1".into());
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .map_err(|e| match threads {
+            Some(n) => format!("cannot start {n} threads: {e}"),
+            None => format!("cannot start the worker threads: {e}"),
+        })
+}
+
 /// Options of a run beyond the scene itself.
 #[derive(Clone, Debug, Default)]
 pub struct RunOptions {

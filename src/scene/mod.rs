@@ -50,26 +50,33 @@ pub fn load(name_or_path: &str, overrides: &[String]) -> Result<LoadedScene> {
 /// The parsed TOML of a built-in scene or a scene file, before presets and overrides, with
 /// its source (for messages) and base directory (see [`resolve`]).
 pub fn load_value(name_or_path: &str) -> Result<(Value, String, PathBuf)> {
-    let (text, source, base_dir) = if let Some(text) = builtin::get(name_or_path) {
-        (
-            text.to_string(),
-            format!("built-in scene `{name_or_path}`"),
-            PathBuf::from("."),
-        )
-    } else {
-        let path = Path::new(name_or_path);
-        if !path.exists() {
-            return Err(Error::Scene(format!(
-                "`{name_or_path}` is neither a built-in scene ({}) nor a scene file",
-                builtin::names().join(", ")
-            )));
-        }
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| Error::Scene(format!("{}: {e}", path.display())))?;
-        let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
-        (text, path.display().to_string(), base)
-    };
-    Ok((parse_text(&text, &source)?, source, base_dir))
+    if let Some(loaded) = load_builtin_value(name_or_path) {
+        return loaded;
+    }
+    let path = Path::new(name_or_path);
+    if !path.exists() {
+        return Err(Error::Scene(format!(
+            "`{name_or_path}` is neither a built-in scene ({}) nor a scene file",
+            builtin::names().join(", ")
+        )));
+    }
+    load_file_value(path)
+}
+
+/// [`load_value`] of a built-in scene (None when `name` is not one).
+pub fn load_builtin_value(name: &str) -> Option<Result<(Value, String, PathBuf)>> {
+    let text = builtin::get(name)?;
+    let source = format!("built-in scene `{name}`");
+    Some(parse_text(text, &source).map(|v| (v, source, PathBuf::from("."))))
+}
+
+/// [`load_value`] of a scene file (relative mesh paths start from its directory).
+pub fn load_file_value(path: &Path) -> Result<(Value, String, PathBuf)> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::Scene(format!("{}: {e}", path.display())))?;
+    let source = path.display().to_string();
+    let base = path.parent().map(Path::to_path_buf).unwrap_or_default();
+    Ok((parse_text(&text, &source)?, source, base))
 }
 
 /// A scene given as TOML text (not a file): parsed, with `source` naming it in messages.

@@ -109,19 +109,16 @@ fn project_vertex(model: &Model, xi: Real, p: &mut Vec3, t: Real) -> ObstacleCon
 /// deciding anything in [`project_obstacles_swept`] (no contact along the path, none at its
 /// end): `min_k (d_k(start) − (thickness_k + ξ) − 2 tol_k) / L_k` over the obstacles, with
 /// `tol_k` the advancement tolerance (above the touching tolerance) and `L_k` the distance's
-/// Lipschitz bound. Only for fixed obstacles (0 for every vertex where one moves: a moving
-/// obstacle can come to the vertex); kinematic vertices get 0. One distance per vertex and
-/// obstacle, once per step, against several per iteration.
+/// Lipschitz bound; kinematic vertices get 0. Only for fixed obstacles: where one moves (it
+/// can come to any vertex), or where there are none (the projection does nothing then),
+/// `reach` is left empty, which skips no vertex. One distance per vertex and obstacle, once
+/// per step, against several per iteration.
 pub fn obstacle_free_reach(model: &Model, start: &[Vec3], reach: &mut Vec<Real>) {
     reach.clear();
+    if model.obstacles.is_empty() || model.obstacles.iter().any(|o| !o.motion.is_fixed()) {
+        return;
+    }
     reach.resize(start.len(), 0.0);
-    if model.obstacles.is_empty() {
-        reach.fill(Real::INFINITY);
-        return;
-    }
-    if model.obstacles.iter().any(|o| !o.motion.is_fixed()) {
-        return;
-    }
     reach.par_iter_mut().enumerate().for_each(|(i, r)| {
         if model.kinematic[i] {
             return;

@@ -252,7 +252,8 @@ pub struct Solver {
     /// The step's inertia weights `m'_i`: the masses, with the attachments folded in.
     inertia: Vec<Real>,
     /// Per vertex, how far it may move from the step's start before an obstacle can matter
-    /// ([`local::obstacle_free_reach`]; empty where the method projects only once a step).
+    /// ([`local::obstacle_free_reach`]; empty — nothing skipped — where the method projects
+    /// only once a step, or the obstacles move).
     obstacle_reach: Vec<Real>,
 }
 
@@ -273,12 +274,7 @@ impl Solver {
             inverse_diagonal: Vec::new(),
             product: Vec::new(),
             contacts: vec![local::ObstacleContact::default(); n],
-            self_contact: SelfContact::new(
-                model,
-                &params.contact,
-                params.time_step,
-                !params.method.has_contact_potential(),
-            ),
+            self_contact: Self::new_self_contact(model, &params),
             previous: Vec::new(),
             previous_velocities: Vec::new(),
             guess: Vec::new(),
@@ -292,6 +288,16 @@ impl Solver {
             inertia: model.masses.clone(),
             obstacle_reach: Vec::new(),
         }
+    }
+
+    /// The self-contact state of a new solver (None when self-contact is off).
+    fn new_self_contact(model: &Model, params: &SolverParams) -> Option<SelfContact> {
+        SelfContact::new(
+            model,
+            &params.contact,
+            params.time_step,
+            !params.method.has_contact_potential(),
+        )
     }
 
     /// Sets the springs of the coming steps ([`attachment`]; empty: none), replacing the

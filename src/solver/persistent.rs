@@ -47,13 +47,7 @@ impl Solver {
     ///
     /// [`State`]: crate::model::State
     pub fn forget_history(&mut self, model: &crate::model::Model) {
-        let params = &self.params;
-        self.self_contact = super::SelfContact::new(
-            model,
-            &params.contact,
-            params.time_step,
-            !params.method.has_contact_potential(),
-        );
+        self.self_contact = Self::new_self_contact(model, &self.params);
         self.previous_velocities.clear();
         self.acceleration = Default::default();
     }

@@ -416,13 +416,7 @@ pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool, String> {
     if threads == Some(0) {
         return Err("--threads must be ≥ 1".into());
     }
-    rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.unwrap_or(0))
-        .build()
-        .map_err(|e| match threads {
-            Some(n) => format!("cannot start {n} threads: {e}"),
-            None => format!("cannot start the worker threads: {e}"),
-        })
+    pericloth::run::thread_pool(threads)
 }
 
 fn stop_on_ctrl_c() -> Arc<AtomicBool> {
