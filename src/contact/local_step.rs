@@ -28,7 +28,7 @@ pub struct DescentOutcome {
 }
 
 /// Reusable buffers of [`barrier_descent`] (per-vertex, indexed by vertex id).
-#[derive(Default)]
+#[derive(Clone, Default)]
 pub struct DescentScratch {
     local_of: Vec<u32>,
     involved: Vec<u32>,

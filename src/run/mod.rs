@@ -338,6 +338,7 @@ pub fn run_scene_with_warnings(
                 FrameWriter::create(dir, format, built.triangles, n, scene.output.frame_rate)?;
             let mut stats_log = StatsLog::create_in(dir)?;
             let mut first = frame_stats(&model, &state, 0, 0.0, 0, 0, 0.0);
+            energy_into(&mut first, &model, &state, &solver);
             StepTotals::default().write_into(&mut first);
             if let Some(triangles) = &certify_triangles {
                 certify_into(&mut first, &state.positions, triangles);
@@ -376,6 +377,7 @@ pub fn run_scene_with_warnings(
             totals.iterations,
             residual,
         );
+        energy_into(&mut stats, &model, &state, &solver);
         totals.write_into(&mut stats);
         if let Some(triangles) = &certify_triangles {
             certify_into(&mut stats, &state.positions, triangles);
@@ -417,6 +419,36 @@ pub const STEP_STATS_KEYS: [&str; 13] = [
 
 /// The keys `run --certify` adds to every line of `stats.jsonl`.
 pub const CERTIFY_KEYS: [&str; 2] = ["intersections", "min_distance"];
+
+/// The energy keys of every line of `stats.jsonl` beyond `kinetic_energy` and
+/// `elastic_energy` ([`energy_into`]).
+pub const ENERGY_KEYS: [&str; 3] = ["gravitational_energy", "barrier_energy", "total_energy"];
+
+/// The potential energy [J] of gravity and the constant loads at `state`, `−Σ (m_i g + f_i)·y_i`
+/// (zero at the origin).
+pub fn gravitational_energy(model: &Model, state: &State) -> Real {
+    state
+        .positions
+        .iter()
+        .zip(&model.masses)
+        .zip(&model.external_forces)
+        .map(|((p, &m), f)| -(model.gravity * m + *f).dot(*p))
+        .sum()
+}
+
+/// Adds [`ENERGY_KEYS`] to `stats` (whose kinetic and elastic energies are `state`'s): the
+/// potential of gravity and the loads, the contact barriers' energy under `solver`'s method
+/// ([`Solver::barrier_energy`]) and the total of the four. Without moving handles or
+/// obstacles implicit Euler only loses total energy, up to the force tolerance
+/// (docs/scenes.md, "Energy").
+pub fn energy_into(stats: &mut FrameStats, model: &Model, state: &State, solver: &Solver) {
+    let gravitational = gravitational_energy(model, state);
+    let barrier = solver.barrier_energy(model, state);
+    let total = stats.kinetic_energy + stats.elastic_energy + gravitational + barrier;
+    for (key, value) in ENERGY_KEYS.iter().zip([gravitational, barrier, total]) {
+        stats.extra.insert((*key).into(), Value::from(value));
+    }
+}
 
 /// The step reports of one frame, summed (or maxed) as `stats.jsonl` records them.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]

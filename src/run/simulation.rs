@@ -129,7 +129,9 @@ impl Simulation {
     /// The statistics `stats.jsonl` has for the current state (energies, stretch, height).
     pub fn frame_stats(&self) -> FrameStats {
         let residual = self.last_report.as_ref().map_or(0.0, |r| r.residual);
-        super::frame_stats(&self.model, &self.state, 0, 0.0, 0, 0, residual)
+        let mut stats = super::frame_stats(&self.model, &self.state, 0, 0.0, 0, 0, residual);
+        super::energy_into(&mut stats, &self.model, &self.state, &self.solver);
+        stats
     }
 
     /// Replaces every position (velocities are kept). The positions must be finite and as many

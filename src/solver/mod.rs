@@ -687,6 +687,36 @@ impl Solver {
         self.self_contact.as_ref()
     }
 
+    /// The energy [J] of the contact barriers at `state`: self-contact's
+    /// ([`SelfContact::barrier_energy`]) and, under a method with obstacles in its potential,
+    /// the obstacles' log barrier (friction, a dissipation, left out). The methods that project
+    /// out of obstacles have no obstacle energy.
+    pub fn barrier_energy(&self, model: &Model, state: &State) -> Real {
+        let newton = self.params.method.has_contact_potential();
+        let contact = self
+            .self_contact
+            .as_ref()
+            .map_or(0.0, |c| c.barrier_energy(model, &state.positions, newton));
+        let obstacles = if self.params.method.has_obstacle_barrier() && !model.obstacles.is_empty()
+        {
+            let frames = obstacle_barrier::frames(model, state.time, state.time);
+            let h = self.params.time_step;
+            let energies: Vec<Real> = state
+                .positions
+                .par_iter()
+                .enumerate()
+                .map(|(j, &p)| {
+                    obstacle_barrier::vertex_term(model, &frames, p, j, &Default::default(), h)
+                        .energy
+                })
+                .collect();
+            energies.iter().sum()
+        } else {
+            0.0
+        };
+        contact + obstacles
+    }
+
     /// The current iterate `yᵏ`.
     pub fn iterate(&self) -> &[Vec3] {
         &self.iterate

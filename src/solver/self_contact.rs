@@ -42,6 +42,7 @@ use super::residual::STANDARD_GRAVITY;
 use super::StepTimings;
 
 /// State of self-contact across a step (module docs).
+#[derive(Clone)]
 pub struct SelfContact {
     params: ContactParams,
     topology: ContactTopology,

@@ -385,6 +385,42 @@ impl SelfContact {
     pub fn newton_accept(&mut self, y: &[Vec3]) {
         self.certify(y);
     }
+
+    /// The barrier's energy at `y` as an energy [J]: `Σ κ_p Ψ(d_p) / h²` over the pairs within
+    /// reach (`Ψ_N` where the barrier is `newton-pcg`'s potential, the local step's `Ψ`
+    /// otherwise; `κ_p Ψ` is a term of the step's potential `G = ½ m ‖y − ỹ‖² + h² E + Σ κ Ψ`,
+    /// so `/h²` puts it beside `E`). The candidates are the current list when `y` lies in its
+    /// boxes (after any step), else those of a fresh query on a copy (before the first step),
+    /// so the solver's state is never changed. Summed in pair order.
+    pub fn barrier_energy(&self, model: &Model, y: &[Vec3], newton: bool) -> Real {
+        if !self.pairs.is_empty() && self.boxes_hold(y) {
+            return self.barrier_energy_over(model, y, newton);
+        }
+        let mut fresh = self.clone();
+        fresh.certify(y);
+        fresh.query(model, &[y]);
+        fresh.barrier_energy_over(model, y, newton)
+    }
+
+    fn barrier_energy_over(&self, model: &Model, y: &[Vec3], newton: bool) -> Real {
+        let energies: Vec<Real> = self
+            .pairs
+            .par_iter()
+            .map(|p| {
+                let d = p.geometry(y).distance;
+                if d >= p.barrier.reach() {
+                    return 0.0;
+                }
+                let psi = if newton {
+                    newton_pair_terms(&p.barrier, d).0
+                } else {
+                    p.barrier.pair_energy(d)
+                };
+                kappa(model, p) * psi
+            })
+            .collect();
+        energies.iter().sum::<Real>() / (self.time_step * self.time_step)
+    }
 }
 
 #[cfg(test)]
