@@ -258,3 +258,45 @@ fn a_six_layer_pile_keeps_its_clearance_from_the_ball() {
         "a vertex came to {worst:.3} ξ from an obstacle (clearance ξ)"
     );
 }
+
+/// Issue #14 item 3, no sticking: the s₀ = 8000 shell of Fig. 10 hits the cloth and bounces
+/// back; once its velocity points away from the cloth the two separate beyond the barrier's
+/// reach (before, under `ppd`, it stayed caught 0.3 mm from the cloth).
+#[test]
+fn the_shot_shell_bounces_off_the_cloth_and_separates() {
+    use pericloth::reproduce::measure::{centre_of_mass, membrane_gap, membrane_vertices};
+    let loaded = load(
+        "shooting-shell",
+        &["quality=ci", "membrane.material.s0=8000"],
+    );
+    let built = loaded.build().unwrap();
+    let (model, mut state) = (built.model, built.state);
+    let mut solver = Solver::new(&model, loaded.scene.solver_params(), &state);
+    let steps = (1.0 / (60.0 * solver.params.time_step)).round() as usize;
+    let shell = membrane_vertices(&model, 0);
+    // the barrier's reach between shell and cloth: ξ + d̂ with d̂ = 4ξ (docs/scenes.md)
+    let reach = 5.0 * model.membranes[0].thickness;
+    let mut closest = f64::INFINITY;
+    for _ in 0..12 {
+        for _ in 0..steps {
+            solver.step(&model, &mut state).unwrap();
+        }
+        if let Some(g) = membrane_gap(&model, &state.positions, 0, 1, 0.1) {
+            closest = closest.min(g);
+        }
+    }
+    let (_, v) = centre_of_mass(&model, &state.positions, &state.velocities, shell);
+    let gap = membrane_gap(&model, &state.positions, 0, 1, 0.1);
+    assert!(
+        closest < reach,
+        "the shell never reached the cloth ({closest} m)"
+    );
+    assert!(
+        v.z > 0.0,
+        "the shell does not move back from the cloth: v = {v:?}"
+    );
+    assert!(
+        gap.is_none_or(|g| g > reach),
+        "the shell stays caught at {gap:?} m from the cloth (reach {reach} m), moving at {v:?}"
+    );
+}
