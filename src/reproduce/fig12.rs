@@ -22,7 +22,7 @@ use super::plot::{LinePlot, Series};
 use super::{Check, Context, Figure, Info, Section};
 use crate::error::Result;
 use crate::math::Real;
-use crate::solver::convergence::{compare_methods, MethodComparison};
+use crate::solver::convergence::{compare_methods, time_methods, MethodComparison};
 use crate::solver::{Solver, SolverMethod};
 
 /// The experiment.
@@ -39,6 +39,79 @@ const S1: Real = 1.2e7 * 1.4e-3;
 const FRAME: usize = 20;
 /// The η the claim is about.
 const TARGET: Real = 1e-2;
+/// Timed repeats of each method's iterations to η ≤ [`TARGET`] (interleaved).
+const REPEATS: usize = 5;
+
+/// Repeated wall times of one method: to η ≤ [`TARGET`] (or over its whole trace when it
+/// does not get there), and the iterations they cover.
+#[derive(Clone, Debug)]
+struct Timing {
+    samples: Vec<Real>,
+    iterations: usize,
+    reached: bool,
+}
+
+impl Timing {
+    fn median(&self) -> Real {
+        let mut s = self.samples.clone();
+        s.sort_by(Real::total_cmp);
+        s[s.len() / 2]
+    }
+    fn min(&self) -> Real {
+        self.samples.iter().copied().fold(Real::INFINITY, Real::min)
+    }
+    fn max(&self) -> Real {
+        self.samples.iter().copied().fold(Real::NEG_INFINITY, Real::max)
+    }
+    /// Per iteration.
+    fn per_iteration(&self) -> Timing {
+        let k = self.iterations.max(1) as Real;
+        Timing {
+            samples: self.samples.iter().map(|t| t / k).collect(),
+            ..self.clone()
+        }
+    }
+    /// `median [min–max] ms`.
+    fn text(&self) -> String {
+        format!(
+            "{:.1} [{:.1}–{:.1}] ms",
+            self.median() * 1e3,
+            self.min() * 1e3,
+            self.max() * 1e3
+        )
+    }
+    fn text_fine(&self) -> String {
+        format!(
+            "{:.3} [{:.3}–{:.3}] ms",
+            self.median() * 1e3,
+            self.min() * 1e3,
+            self.max() * 1e3
+        )
+    }
+}
+
+/// `a < b` from repeated timings: shown when every sample of `a` is below every sample of `b`,
+/// not shown when every sample is above, undecided when the spreads overlap.
+fn faster(a: &Timing, b: &Timing) -> Option<bool> {
+    if a.max() < b.min() {
+        Some(true)
+    } else if a.min() > b.max() {
+        Some(false)
+    } else {
+        None
+    }
+}
+
+/// A timing claim decided by [`faster`], with its evidence.
+fn timing_check(claim: String, shown: Option<bool>, evidence: String) -> Check {
+    match shown {
+        Some(shown) => Check::new(claim, shown, evidence),
+        None => Check::undecided(
+            claim,
+            format!("{evidence}: the spreads of the {REPEATS} interleaved runs overlap"),
+        ),
+    }
+}
 
 const METHODS: [SolverMethod; 5] = [
     SolverMethod::Ppd,
@@ -120,7 +193,9 @@ pub fn run(ctx: &Context) -> Result<Section> {
          iterations of inexact Newton–CG (`solver.method = \"newton\"`); if a method reaches a \
          lower `G`, that is used and the report says so. Material: neo-Hookean s₀ = {S0:.3e} N/m, \
          s₁ = {S1:.3e} N/m (the paper's Pa × ξ = 1.4 mm, module docs of `reproduce::fig12`), \
-         h = 1 ms. Wang & Yang's preconditioner is the diagonal of our 3×3 blocks; their step α \
+         h = 1 ms. Wang & Yang's preconditioner is the diagonal of the exact Hessian `M + h² H` at \
+         each iterate (`solver::assembly::hessian_diagonal`, the assembled Newton matrix's \
+         diagonal), an entry below the mass raised to it; their step α \
          starts at 1 and is multiplied by 0.7 at each failed energy check (every 8 iterations). \
          Chebyshev's ρ is estimated from the plain method's own trace (median ratio of \
          successive moves over its second half). Sizes: the hanging cloth at {}, the \
@@ -139,15 +214,16 @@ pub fn run(ctx: &Context) -> Result<Section> {
         section.checks.extend(checks);
     }
     body.push_str(
-        "\n**Reading these numbers.** Our Wang & Yang baseline preconditions with the diagonal of \
-         our own 3×3 blocks `D_i` (the positive split of Eq. 20–23, raised to the tangent). For \
-         the neo-Hookean law near rest those blocks are nearly isotropic (`P̂⁺/λ ≈ 2s₀ + 2s₁` in \
-         every principal direction, the normal one included), so the diagonal is almost the whole \
-         block, our per-vertex step length is almost always 1 and their α stays 1: the two \
-         iterations nearly coincide (the distance between their end points is given above), and \
-         what is left between them is the cost of the energy checks. The paper's Wang & Yang \
-         uses the diagonal of the true Hessian; its advantage over that is a property of the \
-         preconditioner, which this comparison does not reproduce. On the antependium the \
+        "\n**Reading these numbers.** Wang & Yang precondition with the diagonal of the exact \
+         Hessian, evaluated at every iterate as theirs is: here the diagonal of the assembled \
+         Newton matrix of `newton-pcg` (exact but for bending's Gauss–Newton form), from the \
+         stencils' diagonal blocks of each vertex energy (three responses of the Hessian product \
+         per stencil vertex). It is a better preconditioner per iteration than our 3×3 blocks \
+         (fewer iterations to η ≤ 1e-2 on both set-ups), and it costs several of our iterations, \
+         since a vertex energy couples its whole 1-ring; a formula for the diagonal alone \
+         could be cheaper, but not by the factor that separates the per-iteration costs. Before \
+         (session 14) the baseline used the diagonal of our own blocks and the two iterations \
+         nearly coincided: a 1.04×/0.96× coin flip. On the antependium the \
          fixed-point methods (ours, Wang & Yang, with or without Chebyshev) settle at a \
          different point from Newton's. Our reading (not proven): the cloth lies flat and compressed on the table, where \
          the gradient has no component out of the table's plane, so they stay in that plane, \
@@ -164,7 +240,7 @@ fn compare_setup(
     setup: &Setup,
     iterations: usize,
     newton_iterations: usize,
-) -> Result<(MethodComparison, usize)> {
+) -> Result<Compared> {
     let loaded = crate::scene::load(setup.scene, &setup.overrides)?;
     let built = loaded.build()?;
     let (model, mut state) = (built.model, built.state);
@@ -189,15 +265,53 @@ fn compare_setup(
         newton_iterations,
     )?;
     ctx.progress.advance(METHODS.len() as u64 + 1);
-    Ok((c, model.vertex_count()))
+    // the wall times, again: each method's iterations to η ≤ TARGET, REPEATS times, interleaved
+    ctx.progress
+        .message(&format!("{}: timing {} methods × {REPEATS}", setup.name, METHODS.len()));
+    let runs: Vec<(SolverMethod, Real, usize, bool)> = c
+        .traces
+        .iter()
+        .map(|(m, t)| {
+            let rho = c
+                .chebyshev_rho
+                .iter()
+                .find(|(cm, _)| cm == m)
+                .map_or(params.chebyshev_rho, |(_, r)| *r);
+            let e = t.relative_error(c.reference_potential);
+            match e.iter().position(|&v| v <= TARGET) {
+                Some(k) => (*m, rho, k, true),
+                None => (*m, rho, e.len() - 1, false),
+            }
+        })
+        .collect();
+    let plan: Vec<(SolverMethod, Real, usize)> =
+        runs.iter().map(|&(m, rho, k, _)| (m, rho, k)).collect();
+    let samples = time_methods(&model, &initial, &state, params, &plan, REPEATS)?;
+    let timings = runs
+        .iter()
+        .zip(samples)
+        .map(|(&(m, _, k, reached), samples)| {
+            (
+                m,
+                Timing {
+                    samples,
+                    iterations: k,
+                    reached,
+                },
+            )
+        })
+        .collect();
+    Ok((c, model.vertex_count(), timings))
 }
 
 type SetupOutput = (Vec<Figure>, String, Vec<Check>);
+/// A set-up's comparison, its vertex count and the repeated timings of each method.
+type Compared = (MethodComparison, usize, Vec<(SolverMethod, Timing)>);
 
 fn write_setup(
     ctx: &Context,
     setup: &Setup,
-    (c, vertices): &(MethodComparison, usize),
+    (c, vertices, timings): &Compared,
 ) -> Result<SetupOutput> {
     let g_star = c.reference_potential;
     // data: one row per iteration, η and seconds per method
@@ -322,41 +436,55 @@ fn write_setup(
         ));
     }
 
-    // the claims, decided on these numbers
-    let time = |m: SolverMethod| c.trace(m).and_then(|t| t.time_to(g_star, TARGET));
-    let per_iteration = |m: SolverMethod| {
-        c.trace(m).map(|t| {
-            t.seconds.last().copied().unwrap_or(0.0) / (t.seconds.len() - 1).max(1) as Real
-        })
-    };
+    // the claims, decided on the repeated timings
+    let timing = |m: SolverMethod| timings.iter().find(|(tm, _)| *tm == m).map(|(_, t)| t);
+    let time = |m: SolverMethod| timing(m).filter(|t| t.reached);
+    text.push_str(&format!(
+        "\nWall times to η ≤ 1e-2 (median [min–max] of {REPEATS} interleaved runs of each \
+         method's iterations to it; the timing claims below are decided from these, undecided \
+         where the spreads overlap): {}.\n",
+        timings
+            .iter()
+            .map(|(m, t)| if t.reached {
+                format!("{} {} ({} iterations)", label(*m), t.text(), t.iterations)
+            } else {
+                format!("{} not reached ({} iterations: {})", label(*m), t.iterations, t.text())
+            })
+            .collect::<Vec<_>>()
+            .join("; ")
+    ));
     let mut checks = Vec::new();
     let who = setup.key;
+    let claim = format!(
+        "{who}: ours reaches η = 1e-2 in less wall time than Wang & Yang without Chebyshev"
+    );
     checks.push(match (time(SolverMethod::Ppd), time(SolverMethod::Descent)) {
-        (Some(ours), Some(theirs)) => Check::new(
-            format!("{who}: ours reaches η = 1e-2 in less wall time than Wang & Yang without Chebyshev"),
-            ours < theirs,
+        (Some(ours), Some(theirs)) => timing_check(
+            claim,
+            faster(ours, theirs),
             format!(
-                "{:.1} ms against {:.1} ms: Wang & Yang / ours = {:.2}",
-                ours * 1e3,
-                theirs * 1e3,
-                theirs / ours
+                "{} against {}: Wang & Yang / ours = {:.2} (medians)",
+                ours.text(),
+                theirs.text(),
+                theirs.median() / ours.median()
             ),
         ),
         (Some(ours), None) => Check::new(
-            format!("{who}: ours reaches η = 1e-2 in less wall time than Wang & Yang without Chebyshev"),
+            claim,
             true,
-            format!("ours in {:.1} ms; Wang & Yang did not reach it", ours * 1e3),
+            format!("ours in {}; Wang & Yang did not reach it", ours.text()),
         ),
         (None, _) => Check::undecided(
-            format!("{who}: ours reaches η = 1e-2 in less wall time than Wang & Yang without Chebyshev"),
+            claim,
             format!("ours did not reach η = 1e-2 in {} iterations", c.traces[0].1.potential.len() - 1),
         ),
     });
-    if let (Some(a), Some(b)) = (per_iteration(SolverMethod::Ppd), per_iteration(SolverMethod::Descent)) {
-        checks.push(Check::new(
+    if let (Some(a), Some(b)) = (timing(SolverMethod::Ppd), timing(SolverMethod::Descent)) {
+        let (a, b) = (a.per_iteration(), b.per_iteration());
+        checks.push(timing_check(
             format!("{who}: ours costs less per iteration than Wang & Yang"),
-            a < b,
-            format!("{:.3} ms against {:.3} ms per iteration", a * 1e3, b * 1e3),
+            faster(&a, &b),
+            format!("{} against {} per iteration", a.text_fine(), b.text_fine()),
         ));
     }
     for (plain, accelerated) in [
@@ -365,15 +493,20 @@ fn write_setup(
     ] {
         let claim = format!("{who}: Chebyshev accelerates {}", label(plain));
         checks.push(match (time(plain), time(accelerated)) {
-            (Some(p), Some(a)) => Check::new(
+            (Some(p), Some(a)) => timing_check(
                 claim,
-                a < p,
-                format!("η = 1e-2 in {:.1} ms with, {:.1} ms without ({:.2}×)", a * 1e3, p * 1e3, p / a),
+                faster(a, p),
+                format!(
+                    "η = 1e-2 in {} with, {} without ({:.2}×, medians)",
+                    a.text(),
+                    p.text(),
+                    p.median() / a.median()
+                ),
             ),
             (None, Some(a)) => Check::new(
                 claim,
                 true,
-                format!("η = 1e-2 in {:.1} ms with; not reached without", a * 1e3),
+                format!("η = 1e-2 in {} with; not reached without", a.text()),
             ),
             (_, None) => {
                 let end = |m| c.trace(m).map(|t| *t.relative_error(g_star).last().unwrap_or(&Real::NAN));
@@ -423,8 +556,9 @@ After {} iterations ours is at most {:.3} mm from `y*` (vertex {vertex}).",
     }
     if let (Some(a), Some(p)) = (time(SolverMethod::PpdAnderson), time(SolverMethod::Ppd)) {
         text.push_str(&format!(
-            "\nAnderson (not tested in the paper) reaches η = 1e-2 {:.1}× sooner than ours alone.\n",
-            p / a
+            "\nAnderson (not tested in the paper) reaches η = 1e-2 {:.1}× sooner than ours alone \
+             (medians).\n",
+            p.median() / a.median()
         ));
     }
     Ok((figures, text, checks))

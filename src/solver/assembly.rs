@@ -126,16 +126,7 @@ impl Assembly {
         let stencil = |i: usize| {
             std::iter::once(i as u32).chain(model.bond_neighbor[model.bonds(i)].iter().copied())
         };
-        let mut reverse_bond = vec![0u32; model.bond_neighbor.len()];
-        for i in 0..n {
-            for k in model.bonds(i) {
-                let j = model.bond_neighbor[k] as usize;
-                let back = model
-                    .bonds(j)
-                    .find(|&b| model.bond_neighbor[b] as usize == i);
-                reverse_bond[k] = back.expect("bonds are symmetric") as u32;
-            }
-        }
+        let reverse_bond = reverse_bonds(model);
         let rows: Vec<Vec<u32>> = (0..n)
             .into_par_iter()
             .map(|r| {
@@ -203,7 +194,7 @@ impl Assembly {
         let reverse_bond = &self.reverse_bond;
         let mut local = split_by(&mut self.local, &self.local_offsets);
         local.par_iter_mut().enumerate().for_each(|(i, out)| {
-            stencil_blocks(model, y, hessian, neighbors, reverse_bond, i, out);
+            stencil_blocks(model, y, hessian, neighbors, reverse_bond, i, false, out);
         });
         let (local, slots) = (&self.local, &self.slots);
         let (source_offsets, sources) = (&self.source_offsets, &self.sources);
@@ -239,9 +230,73 @@ impl Assembly {
     }
 }
 
+/// The diagonal entries of `M + h² H` at `y` (pass A's `hessian` and `neighbors` there), the
+/// Jacobi preconditioner of Wang & Yang 2016: per vertex the diagonal of its block
+/// `m_j I + h² Σ_i ∂²W_i/∂y_j²` over the stencils holding j, each term taken as
+/// [`Assembly::assemble`] takes it ([`stencil_blocks`], only the stencils' diagonal blocks), so
+/// it equals the assembled matrix's diagonal (tested). Kinematic vertices get their inertia.
+/// `local` is scratch of `Σ_i |S_i|` blocks.
+#[allow(clippy::too_many_arguments)]
+pub fn hessian_diagonal(
+    model: &Model,
+    inertia: &[Real],
+    y: &[Vec3],
+    hessian: &[VertexHessian],
+    neighbors: &[NeighborTerms],
+    h2: Real,
+    reverse_bond: &[u32],
+    local: &mut Vec<Mat3>,
+    out: &mut [Vec3],
+) {
+    let n = model.vertex_count();
+    // vertex i's stencil diagonal blocks at bond_offsets[i] + i .. bond_offsets[i + 1] + i + 1
+    local.resize(model.bond_neighbor.len() + n, Mat3::ZERO);
+    let offsets: Vec<usize> = (0..=n)
+        .map(|i| model.bond_offsets[i] as usize + i)
+        .collect();
+    let mut blocks = split_by(local, &offsets);
+    blocks.par_iter_mut().enumerate().for_each(|(i, out)| {
+        stencil_blocks(model, y, hessian, neighbors, reverse_bond, i, true, out);
+    });
+    let local = &*local;
+    out.par_iter_mut().enumerate().for_each(|(r, d)| {
+        if model.kinematic[r] {
+            *d = Vec3::splat(inertia[r]);
+            return;
+        }
+        let mut sum = local[offsets[r]];
+        for k in model.bonds(r) {
+            let i = model.bond_neighbor[k] as usize;
+            // r's position in S_i: 1 + its place among i's bonds
+            sum += local[offsets[i] + 1 + reverse_bond[k] as usize - model.bonds(i).start];
+        }
+        let diagonal = Vec3::new(sum.x_axis.x, sum.y_axis.y, sum.z_axis.z);
+        *d = Vec3::splat(inertia[r]) + diagonal * h2;
+    });
+}
+
+/// For each bond i → j of `model`, the index of the bond j → i.
+pub fn reverse_bonds(model: &Model) -> Vec<u32> {
+    let mut reverse_bond = vec![0u32; model.bond_neighbor.len()];
+    for i in 0..model.vertex_count() {
+        for k in model.bonds(i) {
+            let j = model.bond_neighbor[k] as usize;
+            let back = model
+                .bonds(j)
+                .find(|&b| model.bond_neighbor[b] as usize == i);
+            reverse_bond[k] = back.expect("bonds are symmetric") as u32;
+        }
+    }
+    reverse_bond
+}
+
 /// The blocks `∂(∇W_i)_b/∂y_a` for a, b in vertex i's stencil (row b, column a): the
 /// matrix-free product's response ([`product_response`]) to one unit displacement at a time,
 /// whose [`ProductInputs`] are written down directly (module docs).
+///
+/// With `diagonal_only`, `out` has `|S_i|` blocks: `out[a]` is block (a, a) alone (the rows of
+/// the other stencil vertices are not gathered).
+#[allow(clippy::too_many_arguments)]
 fn stencil_blocks(
     model: &Model,
     y: &[Vec3],
@@ -249,6 +304,7 @@ fn stencil_blocks(
     neighbors: &[NeighborTerms],
     reverse_bond: &[u32],
     i: usize,
+    diagonal_only: bool,
     out: &mut [Mat3],
 ) {
     let bonds = model.bonds(i);
@@ -311,9 +367,18 @@ fn stencil_blocks(
             let unit = |k: u32| if k == u { e } else { Vec3::ZERO };
             let fans = fan_difference(model, unit, i);
             let g_n = neighbors[i].normal_gradient; // pass A's ∂W_i/∂N_i
-            *out[column].col_mut(d) = t.neighbor.self_gradient + fans.cross(g_n);
+            if !diagonal_only || column == 0 {
+                *out[column].col_mut(d) = t.neighbor.self_gradient + fans.cross(g_n);
+            }
             let n = &t.neighbor;
-            for row in 1..s {
+            let rows = if !diagonal_only {
+                1..s
+            } else if column == 0 {
+                0..0
+            } else {
+                column..column + 1
+            };
+            for row in rows {
                 let b = model.bond_neighbor[bonds.start + row - 1] as usize;
                 let back = reverse_bond[bonds.start + row - 1] as usize;
                 let (rest, w) = (model.bond_rest[back], model.bond_weight[back]);
@@ -329,7 +394,8 @@ fn stencil_blocks(
                     + wing_difference(y, i, model.bond_wings[back]).cross(n.normal_gradient)
                     + wing_difference_of(unit, i, model.bond_wings[back]).cross(g_n)
                     + t.residual_matrix * ((y[b] - yi) * w);
-                *out[row * s + column].col_mut(d) = gathered;
+                let at = if diagonal_only { row } else { row * s + column };
+                *out[at].col_mut(d) = gathered;
             }
         }
     }
@@ -401,6 +467,61 @@ mod tests {
                         max_abs(&gap) <= 1e-10 * size,
                         "block ({r}, {c}) is not the transpose of ({c}, {r})"
                     );
+                }
+            }
+        }
+    }
+
+    /// Wang & Yang's preconditioner is the assembled matrix's diagonal (the matrix is tested
+    /// against the matrix-free product above, which is tested against finite differences of
+    /// the gradient in `solver::hessian`).
+    #[test]
+    fn the_hessian_diagonal_is_the_assembled_matrix_diagonal() {
+        for bending in [false, true] {
+            let (mut model, y) = deformed(bending);
+            model.kinematic[5] = true;
+            let n = model.vertex_count();
+            let mut hessian = vec![VertexHessian::default(); n];
+            let terms: Vec<NeighborTerms> = (0..n)
+                .map(|i| newton_terms(&model, &y, i, &mut hessian[i]).0)
+                .collect();
+            let h2 = 1e-4;
+            let mut assembly = Assembly::new(&model);
+            assembly.assemble(&model, &model.masses, &y, &hessian, &terms, h2, |_| {
+                Sym3::ZERO
+            });
+            let mut local = Vec::new();
+            let mut diagonal = vec![Vec3::ZERO; n];
+            hessian_diagonal(
+                &model,
+                &model.masses,
+                &y,
+                &hessian,
+                &terms,
+                h2,
+                &reverse_bonds(&model),
+                &mut local,
+                &mut diagonal,
+            );
+            let m = &assembly.matrix;
+            for (j, got) in diagonal.iter().enumerate() {
+                let block = m.values[m.diagonal[j]];
+                let expected = if model.kinematic[j] {
+                    Vec3::splat(model.masses[j])
+                } else {
+                    Vec3::new(block.x_axis.x, block.y_axis.y, block.z_axis.z)
+                };
+                let scale = block
+                    .to_cols_array()
+                    .iter()
+                    .fold(0.0, |a: Real, b| a.max(b.abs()));
+                assert!(
+                    (*got - expected).length() <= 1e-12 * scale,
+                    "bending {bending}, vertex {j}: {got} vs {expected}"
+                );
+                // the elastic part is there (not only the mass)
+                if !model.kinematic[j] {
+                    assert!((*got - Vec3::splat(model.masses[j])).length() > 1e-6 * scale);
                 }
             }
         }

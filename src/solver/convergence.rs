@@ -152,6 +152,36 @@ impl MethodComparison {
     }
 }
 
+/// The wall time [s] of each run `(method, ρ, iterations)` from `state` (as
+/// [`compare_methods`] runs it), measured `repeats` times and interleaved — round r runs every
+/// method once — so that a change of machine load falls on all of them alike. Returns the
+/// samples of each run in order.
+pub fn time_methods(
+    model: &Model,
+    initial: &State,
+    state: &State,
+    params: SolverParams,
+    runs: &[(SolverMethod, Real, usize)],
+    repeats: usize,
+) -> Result<Vec<Vec<Real>>> {
+    let mut samples = vec![Vec::with_capacity(repeats); runs.len()];
+    for _ in 0..repeats {
+        for (&(method, rho, iterations), out) in runs.iter().zip(&mut samples) {
+            let params = SolverParams {
+                method,
+                chebyshev_rho: rho,
+                force_tolerance: 0.0,
+                tolerance: 0.0,
+                ..params
+            };
+            let mut solver = Solver::new(model, params, initial);
+            let trace = solver.trace_step(model, state, iterations)?;
+            out.push(trace.seconds.last().copied().unwrap_or(0.0));
+        }
+    }
+    Ok(samples)
+}
+
 /// Runs the comparison (see [`MethodComparison`]): `solver` is the one that brought the
 /// simulation to `state` (its handles' initial positions are reused), `reference_iterations`
 /// Newton iterations give `y*`. The Chebyshev methods use ρ estimated from their plain

@@ -88,6 +88,19 @@ pub fn gather_terms(model: &Model, y: &[Vec3], i: usize) -> (NeighborTerms, Sym3
     (t.neighbor, t.block)
 }
 
+/// Pass A with what the Hessian product reads ([`VertexHessian`]) and no energy: Wang & Yang's
+/// exact Hessian diagonal (`descent`).
+#[inline]
+pub fn hessian_terms(
+    model: &Model,
+    y: &[Vec3],
+    i: usize,
+    hessian: &mut VertexHessian,
+) -> (NeighborTerms, Sym3) {
+    let t = evaluate::<false, true>(model, y, i, hessian);
+    (t.neighbor, t.block)
+}
+
 /// Pass A of the projected Newton method: the gathered terms, the block `B_i`, the energy
 /// `W_i` and what the Hessian product reads ([`VertexHessian`]).
 #[inline]

@@ -207,6 +207,15 @@ impl std::ops::AddAssign for StepTimings {
 /// closure cost nothing, small enough to balance two to a few dozen threads.
 const CHUNK: usize = 64;
 
+/// Wang & Yang's preconditioner: pass A's Hessian data and the diagonal of `M + h² H`.
+#[derive(Default)]
+struct WangYangScratch {
+    hessian: Vec<hessian::VertexHessian>,
+    reverse_bond: Vec<u32>,
+    local: Vec<Mat3>,
+    diagonal: Vec<Vec3>,
+}
+
 /// Scratch buffers and settings; the [`Model`] is only read.
 pub struct Solver {
     /// Settings.
@@ -251,6 +260,9 @@ pub struct Solver {
     attachments: Vec<attachment::Attachment>,
     /// The step's inertia weights `m'_i`: the masses, with the attachments folded in.
     inertia: Vec<Real>,
+    /// `descent`: the exact Hessian data of pass A and the diagonal of `M + h² H` (Wang &
+    /// Yang's preconditioner; allocated on first use).
+    wang_yang: WangYangScratch,
     /// Per vertex, how far it may move from the step's start before an obstacle can matter
     /// ([`local::obstacle_free_reach`]; empty — nothing skipped — where the method projects
     /// only once a step, or the obstacles move).
@@ -287,6 +299,7 @@ impl Solver {
             attachments: Vec::new(),
             inertia: model.masses.clone(),
             obstacle_reach: Vec::new(),
+            wang_yang: WangYangScratch::default(),
         }
     }
 
@@ -792,9 +805,14 @@ impl Solver {
             self.product = vec![Vec3::ZERO; n];
         }
 
-        // pass A
-        self.pass_a(model);
+        // pass A (with Wang & Yang's exact Hessian diagonal)
+        if descent.is_some() {
+            self.pass_a_wang_yang(model, h2);
+        } else {
+            self.pass_a(model);
+        }
         let y = &self.iterate;
+        let exact_diagonal = &self.wang_yang.diagonal;
 
         // pass B
         let (terms, blocks, predicted) = (&self.neighbor_terms, &self.blocks, &self.predicted);
@@ -809,12 +827,17 @@ impl Solver {
             let force = residual::relative_residual(model, &contacts[j], r, h2, j);
             let dinv = match descent {
                 None => block.inverse(),
-                Some(alpha) => Sym3 {
-                    xx: alpha / block.xx,
-                    yy: alpha / block.yy,
-                    zz: alpha / block.zz,
-                    ..Sym3::ZERO
-                },
+                Some(alpha) => {
+                    // Wang & Yang: P = diag(M + h² H); an entry the non-convex part made smaller
+                    // than the inertia is raised to it (P stays positive)
+                    let p = exact_diagonal[j].max(Vec3::splat(inertia[j]));
+                    Sym3 {
+                        xx: alpha / p.x,
+                        yy: alpha / p.y,
+                        zz: alpha / p.z,
+                        ..Sym3::ZERO
+                    }
+                }
             };
             let d = dinv * r;
             // one sweep: the resting-contact restriction applies to this Δ (see below)
@@ -1019,6 +1042,41 @@ impl Solver {
                     (*t, *b) = kernels::gather_terms(model, y, c * CHUNK + k);
                 }
             });
+    }
+
+    /// Pass A with the Hessian data, then the diagonal of `M + h² H` at the iterate
+    /// ([`assembly::hessian_diagonal`]): Wang & Yang's Jacobi preconditioner, evaluated at every
+    /// iteration as theirs is.
+    fn pass_a_wang_yang(&mut self, model: &Model, h2: Real) {
+        let n = self.iterate.len();
+        let w = &mut self.wang_yang;
+        if w.diagonal.len() != n {
+            w.hessian = vec![hessian::VertexHessian::default(); n];
+            w.reverse_bond = assembly::reverse_bonds(model);
+            w.diagonal = vec![Vec3::ZERO; n];
+        }
+        let y = &self.iterate;
+        self.neighbor_terms
+            .par_chunks_mut(CHUNK)
+            .zip(self.blocks.par_chunks_mut(CHUNK))
+            .zip(w.hessian.par_chunks_mut(CHUNK))
+            .enumerate()
+            .for_each(|(c, ((terms, blocks), hessians))| {
+                for (k, ((t, b), h)) in terms.iter_mut().zip(blocks).zip(hessians).enumerate() {
+                    (*t, *b) = kernels::hessian_terms(model, y, c * CHUNK + k, h);
+                }
+            });
+        assembly::hessian_diagonal(
+            model,
+            &self.inertia,
+            y,
+            &w.hessian,
+            &self.neighbor_terms,
+            h2,
+            &w.reverse_bond,
+            &mut w.local,
+            &mut w.diagonal,
+        );
     }
 
     /// `product = H delta` (kinematic rows zero).
