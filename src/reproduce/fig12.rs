@@ -18,6 +18,7 @@
 //! thousands of iterations).
 
 use super::data::Table;
+use super::measure::{faster, timing_check, Timing};
 use super::plot::{LinePlot, Series};
 use super::{Check, Context, Figure, Info, Section};
 use crate::error::Result;
@@ -42,76 +43,6 @@ const TARGET: Real = 1e-2;
 /// Timed repeats of each method's iterations to η ≤ [`TARGET`] (interleaved).
 const REPEATS: usize = 5;
 
-/// Repeated wall times of one method: to η ≤ [`TARGET`] (or over its whole trace when it
-/// does not get there), and the iterations they cover.
-#[derive(Clone, Debug)]
-struct Timing {
-    samples: Vec<Real>,
-    iterations: usize,
-    reached: bool,
-}
-
-impl Timing {
-    fn median(&self) -> Real {
-        let mut s = self.samples.clone();
-        s.sort_by(Real::total_cmp);
-        s[s.len() / 2]
-    }
-    fn min(&self) -> Real {
-        self.samples.iter().copied().fold(Real::INFINITY, Real::min)
-    }
-    fn max(&self) -> Real {
-        self.samples.iter().copied().fold(Real::NEG_INFINITY, Real::max)
-    }
-    /// Per iteration.
-    fn per_iteration(&self) -> Timing {
-        let k = self.iterations.max(1) as Real;
-        Timing {
-            samples: self.samples.iter().map(|t| t / k).collect(),
-            ..self.clone()
-        }
-    }
-    /// `median [min–max] ms`.
-    fn text(&self) -> String {
-        format!(
-            "{:.1} [{:.1}–{:.1}] ms",
-            self.median() * 1e3,
-            self.min() * 1e3,
-            self.max() * 1e3
-        )
-    }
-    fn text_fine(&self) -> String {
-        format!(
-            "{:.3} [{:.3}–{:.3}] ms",
-            self.median() * 1e3,
-            self.min() * 1e3,
-            self.max() * 1e3
-        )
-    }
-}
-
-/// `a < b` from repeated timings: shown when every sample of `a` is below every sample of `b`,
-/// not shown when every sample is above, undecided when the spreads overlap.
-fn faster(a: &Timing, b: &Timing) -> Option<bool> {
-    if a.max() < b.min() {
-        Some(true)
-    } else if a.min() > b.max() {
-        Some(false)
-    } else {
-        None
-    }
-}
-
-/// A timing claim decided by [`faster`], with its evidence.
-fn timing_check(claim: String, shown: Option<bool>, evidence: String) -> Check {
-    match shown {
-        Some(shown) => Check::new(claim, shown, evidence),
-        None => Check::undecided(
-            claim,
-            format!("{evidence}: the spreads of the {REPEATS} interleaved runs overlap"),
-        ),
-    }
-}
 
 const METHODS: [SolverMethod; 5] = [
     SolverMethod::Ppd,
@@ -290,16 +221,7 @@ fn compare_setup(
     let timings = runs
         .iter()
         .zip(samples)
-        .map(|(&(m, _, k, reached), samples)| {
-            (
-                m,
-                Timing {
-                    samples,
-                    iterations: k,
-                    reached,
-                },
-            )
-        })
+        .map(|(&(m, _, k, reached), samples)| (m, Timing::new(samples, k, reached)))
         .collect();
     Ok((c, model.vertex_count(), timings))
 }
@@ -468,6 +390,7 @@ fn write_setup(
                 theirs.text(),
                 theirs.median() / ours.median()
             ),
+            REPEATS,
         ),
         (Some(ours), None) => Check::new(
             claim,
@@ -485,6 +408,7 @@ fn write_setup(
             format!("{who}: ours costs less per iteration than Wang & Yang"),
             faster(&a, &b),
             format!("{} against {} per iteration", a.text_fine(), b.text_fine()),
+            REPEATS,
         ));
     }
     for (plain, accelerated) in [
@@ -502,6 +426,7 @@ fn write_setup(
                     p.text(),
                     p.median() / a.median()
                 ),
+                REPEATS,
             ),
             (None, Some(a)) => Check::new(
                 claim,

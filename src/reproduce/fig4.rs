@@ -246,6 +246,8 @@ pub fn run(ctx: &Context) -> Result<Section> {
         "quality=ci".to_string(),
         format!("membrane.mesh.resolution=[{resolution},{resolution}]"),
         format!("membrane.material.s0={s0}"),
+        // the paper's iteration (the scene's own method is newton-pcg, which has no step length)
+        "solver.method=ppd".to_string(),
     ];
     let mut sim = Sim::load("hanging-cloth", &overrides)?;
     let initial = sim.state.clone();

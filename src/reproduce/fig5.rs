@@ -4,7 +4,7 @@
 //! `η_k = (G(yᵏ) − G(y*)) / (G(y⁰) − G(y*))` against the reference of [`super::reference`].
 
 use super::data::Table;
-use super::measure::{chain, monotone, Trend};
+use super::measure::{chain, faster, monotone, timing_check, Timing, Trend};
 use super::plot::{LinePlot, Series};
 use super::reference::{reference_potential, relative_error};
 use super::sim::Sim;
@@ -26,11 +26,13 @@ pub const SWEEPS: [usize; 4] = [1, 2, 4, 8];
 /// Error levels whose iteration count and time are reported.
 const TARGETS: [Real; 2] = [1e-3, 1e-6];
 
-/// One sweep count's trace: η and the cumulative solver time per iteration (fastest repeat).
+/// One sweep count's trace: η and the cumulative solver time per iteration (fastest repeat),
+/// and each repeat's time increments per iteration.
 struct Run {
     sweeps: usize,
     error: Vec<Real>,
     seconds: Vec<Real>,
+    repeats: Vec<Vec<Real>>,
 }
 
 impl Run {
@@ -48,6 +50,8 @@ pub fn run(ctx: &Context) -> Result<Section> {
     let mut overrides = vec![
         "quality=ci".to_string(),
         format!("membrane.mesh.resolution=[{resolution},{resolution}]"),
+        // the paper's iteration (the scene's own method is newton-pcg, which has no sweeps)
+        "solver.method=ppd".to_string(),
     ];
     if !ctx.quick() {
         overrides[0] = "quality=default".into();
@@ -67,33 +71,40 @@ pub fn run(ctx: &Context) -> Result<Section> {
         reference_iterations,
     )?;
     ctx.progress.advance(4);
-    let mut runs = Vec::new();
-    let mut lowest = reference.potential;
-    let mut potentials = Vec::new();
-    for &sweeps in &SWEEPS {
-        ctx.progress.message(&format!("{sweeps} sweeps"));
-        let params = SolverParams {
-            jacobi_sweeps: sweeps,
-            ..sim.solver.params
-        };
-        // per iteration the fastest of the repeats (scheduling noise only ever adds time);
-        // the cumulative time is the sum of those
-        let mut potential = Vec::new();
-        let mut fastest: Vec<Real> = Vec::new();
-        for _ in 0..repeats {
+    // interleaved: round r traces every sweep count once, so machine load falls on all alike
+    let mut increments: Vec<Vec<Vec<Real>>> = vec![Vec::new(); SWEEPS.len()];
+    let mut potentials: Vec<Vec<Real>> = vec![Vec::new(); SWEEPS.len()];
+    for round in 0..repeats {
+        for (s, &sweeps) in SWEEPS.iter().enumerate() {
+            ctx.progress
+                .message(&format!("{sweeps} sweeps, run {} of {repeats}", round + 1));
+            let params = SolverParams {
+                jacobi_sweeps: sweeps,
+                ..sim.solver.params
+            };
             let mut solver = Solver::new(&sim.model, params, &initial);
             let trace = solver.trace_step(&sim.model, &sim.state, iterations)?;
-            let increments: Vec<Real> = std::iter::once(0.0)
-                .chain(trace.seconds.windows(2).map(|w| w[1] - w[0]))
-                .collect();
-            fastest = if fastest.is_empty() {
-                increments
-            } else {
-                fastest.iter().zip(&increments).map(|(a, b)| a.min(*b)).collect()
-            };
-            potential = trace.potential;
+            increments[s].push(
+                std::iter::once(0.0)
+                    .chain(trace.seconds.windows(2).map(|w| w[1] - w[0]))
+                    .collect(),
+            );
+            potentials[s] = trace.potential;
             ctx.progress.advance(1);
         }
+    }
+    // an iterate below the reference would give η < 0: measure against the lowest G of all
+    let g_star = potentials
+        .iter()
+        .flatten()
+        .copied()
+        .fold(reference.potential, Real::min);
+    let mut runs = Vec::new();
+    for ((&sweeps, potential), repeats) in SWEEPS.iter().zip(&potentials).zip(increments) {
+        // the curve: per iteration the fastest of the repeats (scheduling noise only adds time)
+        let fastest: Vec<Real> = (0..repeats[0].len())
+            .map(|k| repeats.iter().map(|r| r[k]).fold(Real::INFINITY, Real::min))
+            .collect();
         let seconds: Vec<Real> = fastest
             .iter()
             .scan(0.0, |t, d| {
@@ -101,16 +112,11 @@ pub fn run(ctx: &Context) -> Result<Section> {
                 Some(*t)
             })
             .collect();
-        lowest = potential.iter().copied().fold(lowest, Real::min);
-        potentials.push((sweeps, potential, seconds));
-    }
-    // an iterate below the reference would give η < 0: measure against the lowest G of all
-    let g_star = lowest;
-    for (sweeps, potential, seconds) in potentials {
         runs.push(Run {
             sweeps,
-            error: relative_error(&potential, g_star),
+            error: relative_error(potential, g_star),
             seconds,
+            repeats,
         });
     }
 
@@ -179,8 +185,9 @@ pub fn run(ctx: &Context) -> Result<Section> {
     section.setup = format!(
         "`hanging-cloth` {resolution}×{resolution} ({} vertices) after {frames} frames \
          (t = {:.3} s); the next step traced for {iterations} iterations per sweep count with \
-         `Solver::trace_step` (per iteration the fastest of {repeats} repeats; ms / iteration \
-         is the median iteration). Reference G(y*): \
+         `Solver::trace_step`, {repeats} runs of each interleaved (the curves: per iteration the \
+         fastest run; ms / iteration: each run's median iteration, the median over the runs; \
+         the timing claims are decided from the runs' spreads, undecided where they overlap). Reference G(y*): \
          {} ({} iterations), lowered to the lowest G any trace reached.",
         sim.model.vertex_count(),
         sim.state.time,
@@ -208,15 +215,24 @@ pub fn run(ctx: &Context) -> Result<Section> {
         body.push_str(" --- | --- |");
     }
     body.push('\n');
-    // the median iteration's time: robust to the odd slow iteration
-    let per_iteration: Vec<Real> = runs
+    // per repeat the median iteration's time (robust to the odd slow iteration); the table
+    // shows the median over the repeats
+    let per_iteration_timing: Vec<Timing> = runs
         .iter()
         .map(|r| {
-            let mut d: Vec<Real> = r.seconds.windows(2).map(|w| w[1] - w[0]).collect();
-            d.sort_by(Real::total_cmp);
-            d.get(d.len() / 2).copied().unwrap_or(0.0)
+            let samples = r
+                .repeats
+                .iter()
+                .map(|inc| {
+                    let mut d: Vec<Real> = inc[1..].to_vec();
+                    d.sort_by(Real::total_cmp);
+                    d.get(d.len() / 2).copied().unwrap_or(0.0)
+                })
+                .collect();
+            Timing::new(samples, 1, true)
         })
         .collect();
+    let per_iteration: Vec<Real> = per_iteration_timing.iter().map(Timing::median).collect();
     for (r, ms) in runs.iter().zip(&per_iteration) {
         body.push_str(&format!("| {} | {:.3} |", r.sweeps, ms * 1e3));
         for t in TARGETS {
@@ -244,17 +260,46 @@ pub fn run(ctx: &Context) -> Result<Section> {
             chain(&iters, |v| format!("{v}"))
         ),
     ));
-    section.checks.push(Check::new(
-        "an iteration costs more with more sweeps",
-        monotone(&per_iteration, Trend::Increasing),
+    // timing claims: decided only where the repeats' spreads do not overlap
+    let chain_of = |pairs: Vec<Option<bool>>| -> Option<bool> {
+        if pairs.iter().all(|p| *p == Some(true)) {
+            Some(true)
+        } else if pairs.contains(&Some(false)) {
+            Some(false)
+        } else {
+            None
+        }
+    };
+    section.checks.push(timing_check(
+        "an iteration costs more with more sweeps".into(),
+        chain_of(
+            per_iteration_timing
+                .windows(2)
+                .map(|w| faster(&w[0], &w[1]))
+                .collect(),
+        ),
         format!(
             "ms per iteration: {}",
-            chain(&per_iteration, |v| format!("{:.3}", v * 1e3))
+            per_iteration_timing
+                .iter()
+                .map(|t| t.text_fine())
+                .collect::<Vec<_>>()
+                .join(" < ")
         ),
+        repeats,
     ));
-    let times: Vec<Real> = runs
+    let to_target: Vec<Option<Timing>> = runs
         .iter()
-        .map(|r| r.first_below(target).map_or(Real::INFINITY, |k| r.seconds[k]))
+        .map(|r| {
+            r.first_below(target).map(|k| {
+                let samples = r.repeats.iter().map(|inc| inc[..=k].iter().sum()).collect();
+                Timing::new(samples, k, true)
+            })
+        })
+        .collect();
+    let times: Vec<Real> = to_target
+        .iter()
+        .map(|t| t.as_ref().map_or(Real::INFINITY, Timing::median))
         .collect();
     let fastest = times
         .iter()
@@ -262,13 +307,27 @@ pub fn run(ctx: &Context) -> Result<Section> {
         .min_by(|a, b| a.1.total_cmp(b.1))
         .map(|(k, _)| SWEEPS[k])
         .unwrap_or(0);
-    section.checks.push(Check::new(
-        "one sweep is the cheapest in wall time (the paper's practical choice)",
-        fastest == 1,
-        format!(
-            "ms to η ≤ {target:.0e}: {}; fastest: {fastest} sweep(s)",
-            chain(&times, |v| format!("{:.2}", v * 1e3))
+    let one_sweep = match &to_target[0] {
+        None => Some(false),
+        Some(one) => chain_of(
+            to_target[1..]
+                .iter()
+                .map(|t| t.as_ref().map_or(Some(true), |t| faster(one, t)))
+                .collect(),
         ),
+    };
+    section.checks.push(timing_check(
+        "one sweep is the cheapest in wall time (the paper's practical choice)".into(),
+        one_sweep,
+        format!(
+            "ms to η ≤ {target:.0e}: {}; fastest median: {fastest} sweep(s)",
+            to_target
+                .iter()
+                .map(|t| t.as_ref().map_or("not reached".into(), |t| t.text_with(2)))
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        repeats,
     ));
     Ok(section)
 }

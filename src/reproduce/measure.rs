@@ -1,5 +1,6 @@
 //! What the experiments measure on a configuration, and the tests of trends they report.
 
+use super::Check;
 use crate::contact::distance::point_triangle::point_triangle_distance;
 use crate::math::{Real, Vec3};
 use crate::model::Model;
@@ -304,5 +305,103 @@ mod tests {
             .collect();
         let (neck, mean) = neck_radius(&pts, 10);
         assert!((neck - 0.3).abs() < 1e-9 && (mean - 0.3).abs() < 1e-9);
+    }
+}
+
+/// Repeated wall times [s] of one measurement (interleaved with those it is compared with),
+/// over `iterations` iterations; `reached`: whether they got to the target they time.
+#[derive(Clone, Debug)]
+pub struct Timing {
+    /// One sample per repeat.
+    pub samples: Vec<Real>,
+    /// Iterations each sample covers.
+    pub iterations: usize,
+    /// Whether the runs reached the target they were timed to.
+    pub reached: bool,
+}
+
+impl Timing {
+    /// Samples over `iterations` iterations.
+    pub fn new(samples: Vec<Real>, iterations: usize, reached: bool) -> Timing {
+        Timing {
+            samples,
+            iterations,
+            reached,
+        }
+    }
+
+    /// The median sample.
+    pub fn median(&self) -> Real {
+        let mut s = self.samples.clone();
+        s.sort_by(Real::total_cmp);
+        s.get(s.len() / 2).copied().unwrap_or(Real::NAN)
+    }
+
+    /// The smallest sample.
+    pub fn min(&self) -> Real {
+        self.samples.iter().copied().fold(Real::INFINITY, Real::min)
+    }
+
+    /// The largest sample.
+    pub fn max(&self) -> Real {
+        self.samples
+            .iter()
+            .copied()
+            .fold(Real::NEG_INFINITY, Real::max)
+    }
+
+    /// The same per iteration.
+    pub fn per_iteration(&self) -> Timing {
+        let k = self.iterations.max(1) as Real;
+        Timing {
+            samples: self.samples.iter().map(|t| t / k).collect(),
+            ..self.clone()
+        }
+    }
+
+    /// `median [min–max] ms` with `decimals` decimals.
+    pub fn text_with(&self, decimals: usize) -> String {
+        format!(
+            "{:.d$} [{:.d$}–{:.d$}] ms",
+            self.median() * 1e3,
+            self.min() * 1e3,
+            self.max() * 1e3,
+            d = decimals
+        )
+    }
+
+    /// `median [min–max] ms`, one decimal.
+    pub fn text(&self) -> String {
+        self.text_with(1)
+    }
+
+    /// `median [min–max] ms`, three decimals.
+    pub fn text_fine(&self) -> String {
+        self.text_with(3)
+    }
+}
+
+/// `a < b` from repeated timings: shown when every sample of `a` is below every sample of `b`,
+/// not shown when every sample of `a` is above every one of `b`, undecided when the spreads
+/// overlap (a difference inside the machine's noise).
+pub fn faster(a: &Timing, b: &Timing) -> Option<bool> {
+    if a.max() < b.min() {
+        Some(true)
+    } else if a.min() > b.max() {
+        Some(false)
+    } else {
+        None
+    }
+}
+
+/// A timing claim decided by [`faster`] (or a chain of them), with its evidence; `repeats`
+/// names how many interleaved runs each side had.
+pub fn timing_check(claim: String, shown: Option<bool>, evidence: String, repeats: usize) -> Check {
+    match shown {
+        Some(shown) => Check::new(claim, shown, evidence),
+        None => Check::undecided(
+            claim,
+            format!("{evidence}: the spreads of the {repeats} interleaved runs overlap"),
+        ),
     }
 }
