@@ -422,16 +422,23 @@ mod tests {
         (model, y)
     }
 
+    /// Pass A's Hessian data and gathered terms at `y`.
+    fn pass_a(model: &Model, y: &[Vec3]) -> (Vec<VertexHessian>, Vec<NeighborTerms>) {
+        let n = model.vertex_count();
+        let mut hessian = vec![VertexHessian::default(); n];
+        let terms = (0..n)
+            .map(|i| newton_terms(model, y, i, &mut hessian[i]).0)
+            .collect();
+        (hessian, terms)
+    }
+
     #[test]
     fn assembled_product_equals_the_matrix_free_one_and_is_symmetric() {
         for bending in [false, true] {
             let (mut model, y) = deformed(bending);
             model.kinematic[3] = true;
             let n = model.vertex_count();
-            let mut hessian = vec![VertexHessian::default(); n];
-            let terms: Vec<NeighborTerms> = (0..n)
-                .map(|i| newton_terms(&model, &y, i, &mut hessian[i]).0)
-                .collect();
+            let (hessian, terms) = pass_a(&model, &y);
             let (h2, extra) = (1e-4, |j: usize| Sym3::from_scale(0.01 * j as Real));
             let mut assembly = Assembly::new(&model);
             assembly.assemble(&model, &model.masses, &y, &hessian, &terms, h2, extra);
@@ -481,10 +488,7 @@ mod tests {
             let (mut model, y) = deformed(bending);
             model.kinematic[5] = true;
             let n = model.vertex_count();
-            let mut hessian = vec![VertexHessian::default(); n];
-            let terms: Vec<NeighborTerms> = (0..n)
-                .map(|i| newton_terms(&model, &y, i, &mut hessian[i]).0)
-                .collect();
+            let (hessian, terms) = pass_a(&model, &y);
             let h2 = 1e-4;
             let mut assembly = Assembly::new(&model);
             assembly.assemble(&model, &model.masses, &y, &hessian, &terms, h2, |_| {

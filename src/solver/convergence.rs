@@ -167,19 +167,32 @@ pub fn time_methods(
     let mut samples = vec![Vec::with_capacity(repeats); runs.len()];
     for _ in 0..repeats {
         for (&(method, rho, iterations), out) in runs.iter().zip(&mut samples) {
-            let params = SolverParams {
-                method,
-                chebyshev_rho: rho,
-                force_tolerance: 0.0,
-                tolerance: 0.0,
-                ..params
-            };
-            let mut solver = Solver::new(model, params, initial);
-            let trace = solver.trace_step(model, state, iterations)?;
+            let trace = trace_method(model, initial, state, params, method, rho, iterations)?;
             out.push(trace.seconds.last().copied().unwrap_or(0.0));
         }
     }
     Ok(samples)
+}
+
+/// `iterations` iterations of `method` (Chebyshev's `rho`) on the step from `state`, with no
+/// tolerance to stop them, by a fresh solver.
+fn trace_method(
+    model: &Model,
+    initial: &State,
+    state: &State,
+    params: SolverParams,
+    method: SolverMethod,
+    rho: Real,
+    iterations: usize,
+) -> Result<ConvergenceTrace> {
+    let params = SolverParams {
+        method,
+        chebyshev_rho: rho,
+        force_tolerance: 0.0,
+        tolerance: 0.0,
+        ..params
+    };
+    Solver::new(model, params, initial).trace_step(model, state, iterations)
 }
 
 /// Runs the comparison (see [`MethodComparison`]): `solver` is the one that brought the
@@ -196,15 +209,7 @@ pub fn compare_methods(
     reference_iterations: usize,
 ) -> Result<MethodComparison> {
     let run = |method: SolverMethod, rho: Real, iterations: usize| {
-        let params = SolverParams {
-            method,
-            chebyshev_rho: rho,
-            force_tolerance: 0.0,
-            tolerance: 0.0,
-            ..params
-        };
-        let mut solver = Solver::new(model, params, initial);
-        solver.trace_step(model, state, iterations)
+        trace_method(model, initial, state, params, method, rho, iterations)
     };
     let reference = run(
         SolverMethod::Newton,
