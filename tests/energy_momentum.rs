@@ -53,10 +53,14 @@ fn energies(loaded: &LoadedScene, frames: usize) -> (Vec<Real>, Real, usize) {
     (out, scale, pairs)
 }
 
-fn assert_energy_never_rises(name: &str, sets: &[&str], frames: usize) {
+/// `contact`: the run must have self-contact (the piles).
+fn assert_energy_never_rises(name: &str, sets: &[&str], frames: usize, contact: bool) {
     let loaded = load(name, sets);
     let (e, scale, pairs) = energies(&loaded, frames);
-    assert!(pairs > 0, "{name} {sets:?}: no contact in {frames} frames");
+    assert!(
+        !contact || pairs > 0,
+        "{name} {sets:?}: no contact in {frames} frames"
+    );
     let (frame, rise) = e
         .windows(2)
         .enumerate()
@@ -85,7 +89,7 @@ fn assert_energy_never_rises(name: &str, sets: &[&str], frames: usize) {
 /// 38, 4 % of the whole, and at the default size from 1.78 J to 4.63 J).
 #[test]
 fn the_cloth_pile_never_gains_energy() {
-    assert_energy_never_rises("cloth-pile", &["quality=ci"], 80);
+    assert_energy_never_rises("cloth-pile", &["quality=ci"], 80, true);
 }
 
 /// Two strips 2 cm apart folding onto each other and the ground.
@@ -95,7 +99,30 @@ fn a_two_layer_pile_never_gains_energy() {
         "cloth-pile",
         &["quality=ci", "layers=2", "membrane.layer_gap=0.02"],
         70,
+        true,
     );
+}
+
+/// The other built-in scenes without moving handles or obstacles (pins stay where they are).
+#[test]
+fn scenes_without_driven_motion_never_gain_energy() {
+    for (name, frames) in [
+        ("hanging-cloth", 30),
+        ("cloth-on-table", 30),
+        ("shooting-shell", 12),
+    ] {
+        assert_energy_never_rises(name, &["quality=ci"], frames, false);
+    }
+}
+
+/// KNOWN FAILURE: `cloth-over-ball` runs the paper's `ppd`, whose steps stop at the cap with
+/// the cloth on the ball: its total energy rises by 0.39 J over frame 13 at ci (0.90 J at the
+/// start), and at the default size from 0.90 J to 27.9 J by frame 24 (docs/scenes.md,
+/// "Energy"); `newton-pcg` does not gain energy there but costs several times more per frame.
+#[test]
+#[ignore = "known failure: cloth-over-ball under ppd gains energy (issue #14)"]
+fn the_cloth_over_the_ball_never_gains_energy() {
+    assert_energy_never_rises("cloth-over-ball", &["quality=ci"], 30, false);
 }
 
 /// The energy keys are on every line of `stats.jsonl`, and they add up.
