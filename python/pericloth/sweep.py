@@ -35,6 +35,8 @@ RESULT_COLUMNS = [
     "wall_seconds",
     "kinetic_energy",
     "elastic_energy",
+    "total_energy",
+    "energy_rise",
     "max_stretch",
     "min_height",
     "intersections",
@@ -107,6 +109,16 @@ def _summarise(stats_lines: list[dict[str, Any]], wall_seconds: float) -> dict[s
         "wall_seconds": wall_seconds,
         "kinetic_energy": last["kinetic_energy"],
         "elastic_energy": last["elastic_energy"],
+        "total_energy": last.get("total_energy"),
+        # the largest rise of the total energy over one frame (none: 0)
+        "energy_rise": max(
+            (
+                b["total_energy"] - a["total_energy"]
+                for a, b in zip(stats_lines, stats_lines[1:])
+                if "total_energy" in a and "total_energy" in b
+            ),
+            default=0.0,
+        ),
         "max_stretch": max(s["max_stretch"] for s in stats_lines),
         "min_height": min(s["min_height"] for s in stats_lines),
         "intersections": sum(s.get("intersections", 0) for s in stats_lines)

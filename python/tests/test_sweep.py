@@ -2,6 +2,7 @@
 combinations recorded; reruns skip what is done."""
 
 import csv
+import json
 import os
 import shutil
 import socket
@@ -44,6 +45,10 @@ def check_sweep(out: Path, rows):
         assert r["frames"] == FRAMES and r["intersections"] == 0
         assert r["solver_method"] and r["pericloth_version"] == pericloth.__version__
         assert int(r["threads"]) == 1
+        # the energy of the last frame's stats line; the hanging cloth never gains energy
+        last = json.loads((run / "stats.jsonl").read_text().splitlines()[-1])
+        assert abs(r["total_energy"] - last["total_energy"]) <= 1e-9 * abs(last["total_energy"])
+        assert r["energy_rise"] <= 1e-9
         assert pericloth.check(run)[-1]["intersections"] == 0
     table = read_summary(out)
     assert len(table) == 5 and {t["run"] for t in table} == {r["run"] for r in rows}
