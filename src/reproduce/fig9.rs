@@ -16,7 +16,10 @@ use crate::render::sheet::pick_evenly;
 pub const INFO: Info = Info {
     id: "fig9",
     title: "Fig. 9 — twisting cylinder (thickness, massive self-contact)",
-    estimate: ("~1.5 min", "~15 min"),
+    // under newton-pcg the twisted neck jams late in the run: at the quick size (ξ = 3.2 mm, 1
+    // thread) frames 0–101 took 158 s and frame 102 alone 25 s, 30 of its 33 steps at the cap
+    // with 13 s of CCD (issue #10)
+    estimate: (">20 min", "hours"),
 };
 
 /// ξ of Table 1 [m].
