@@ -234,4 +234,15 @@ impl State {
             .map(|(v, m)| 0.5 * m * v.length_squared())
             .sum()
     }
+
+    /// The potential energy of gravity and the constant loads, `−Σ (m_i g + f_i)·y_i` [J]
+    /// (zero at the origin).
+    pub fn gravitational_energy(&self, model: &Model) -> Real {
+        self.positions
+            .iter()
+            .zip(&model.masses)
+            .zip(&model.external_forces)
+            .map(|((p, &m), f)| -(model.gravity * m + *f).dot(*p))
+            .sum()
+    }
 }

@@ -125,7 +125,7 @@ pub fn run(ctx: &Context) -> Result<Section> {
          lower `G`, that is used and the report says so. Material: neo-Hookean s₀ = {S0:.3e} N/m, \
          s₁ = {S1:.3e} N/m (the paper's Pa × ξ = 1.4 mm, module docs of `reproduce::fig12`), \
          h = 1 ms. Wang & Yang's preconditioner is the diagonal of the exact Hessian `M + h² H` at \
-         each iterate (`solver::assembly::hessian_diagonal`, the assembled Newton matrix's \
+         each iterate (`solver::assembly::HessianDiagonal`, the assembled Newton matrix's \
          diagonal), an entry below the mass raised to it; their step α \
          starts at 1 and is multiplied by 0.7 at each failed energy check (every 8 iterations). \
          Chebyshev's ρ is estimated from the plain method's own trace (median ratio of \

@@ -4,7 +4,7 @@
 //! `η_k = (G(yᵏ) − G(y*)) / (G(y⁰) − G(y*))` against the reference of [`super::reference`].
 
 use super::data::Table;
-use super::measure::{chain, faster, monotone, timing_check, Timing, Trend};
+use super::measure::{all_shown, chain, faster, monotone, timing_check, Timing, Trend};
 use super::plot::{LinePlot, Series};
 use super::reference::{reference_potential, relative_error};
 use super::sim::Sim;
@@ -261,22 +261,13 @@ pub fn run(ctx: &Context) -> Result<Section> {
         ),
     ));
     // timing claims: decided only where the repeats' spreads do not overlap
-    let chain_of = |pairs: Vec<Option<bool>>| -> Option<bool> {
-        if pairs.iter().all(|p| *p == Some(true)) {
-            Some(true)
-        } else if pairs.contains(&Some(false)) {
-            Some(false)
-        } else {
-            None
-        }
-    };
     section.checks.push(timing_check(
         "an iteration costs more with more sweeps".into(),
-        chain_of(
-            per_iteration_timing
+        all_shown(
+            &per_iteration_timing
                 .windows(2)
                 .map(|w| faster(&w[0], &w[1]))
-                .collect(),
+                .collect::<Vec<_>>(),
         ),
         format!(
             "ms per iteration: {}",
@@ -309,11 +300,11 @@ pub fn run(ctx: &Context) -> Result<Section> {
         .unwrap_or(0);
     let one_sweep = match &to_target[0] {
         None => Some(false),
-        Some(one) => chain_of(
-            to_target[1..]
+        Some(one) => all_shown(
+            &to_target[1..]
                 .iter()
                 .map(|t| t.as_ref().map_or(Some(true), |t| faster(one, t)))
-                .collect(),
+                .collect::<Vec<_>>(),
         ),
     };
     section.checks.push(timing_check(

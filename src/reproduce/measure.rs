@@ -394,7 +394,19 @@ pub fn faster(a: &Timing, b: &Timing) -> Option<bool> {
     }
 }
 
-/// A timing claim decided by [`faster`] (or a chain of them), with its evidence; `repeats`
+/// Several [`faster`] comparisons together: shown when every one is, not shown when any one
+/// is decided against, else undecided.
+pub fn all_shown(comparisons: &[Option<bool>]) -> Option<bool> {
+    if comparisons.iter().all(|c| *c == Some(true)) {
+        Some(true)
+    } else if comparisons.contains(&Some(false)) {
+        Some(false)
+    } else {
+        None
+    }
+}
+
+/// A timing claim decided by [`faster`] (or [`all_shown`] of several), with its evidence; `repeats`
 /// names how many interleaved runs each side had.
 pub fn timing_check(claim: String, shown: Option<bool>, evidence: String, repeats: usize) -> Check {
     match shown {

@@ -424,25 +424,13 @@ pub const CERTIFY_KEYS: [&str; 2] = ["intersections", "min_distance"];
 /// `elastic_energy` ([`energy_into`]).
 pub const ENERGY_KEYS: [&str; 3] = ["gravitational_energy", "barrier_energy", "total_energy"];
 
-/// The potential energy [J] of gravity and the constant loads at `state`, `−Σ (m_i g + f_i)·y_i`
-/// (zero at the origin).
-pub fn gravitational_energy(model: &Model, state: &State) -> Real {
-    state
-        .positions
-        .iter()
-        .zip(&model.masses)
-        .zip(&model.external_forces)
-        .map(|((p, &m), f)| -(model.gravity * m + *f).dot(*p))
-        .sum()
-}
-
 /// Adds [`ENERGY_KEYS`] to `stats` (whose kinetic and elastic energies are `state`'s): the
-/// potential of gravity and the loads, the contact barriers' energy under `solver`'s method
+/// potential of gravity and the loads ([`State::gravitational_energy`]), the contact barriers' energy under `solver`'s method
 /// ([`Solver::barrier_energy`]) and the total of the four. Without moving handles or
 /// obstacles implicit Euler only loses total energy, up to the force tolerance
 /// (docs/scenes.md, "Energy").
 pub fn energy_into(stats: &mut FrameStats, model: &Model, state: &State, solver: &Solver) {
-    let gravitational = gravitational_energy(model, state);
+    let gravitational = state.gravitational_energy(model);
     let barrier = solver.barrier_energy(model, state);
     let total = stats.kinetic_energy + stats.elastic_energy + gravitational + barrier;
     for (key, value) in ENERGY_KEYS.iter().zip([gravitational, barrier, total]) {

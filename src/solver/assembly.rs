@@ -230,53 +230,73 @@ impl Assembly {
     }
 }
 
-/// The diagonal entries of `M + h² H` at `y` (pass A's `hessian` and `neighbors` there), the
-/// Jacobi preconditioner of Wang & Yang 2016: per vertex the diagonal of its block
-/// `m_j I + h² Σ_i ∂²W_i/∂y_j²` over the stencils holding j, each term taken as
-/// [`Assembly::assemble`] takes it ([`stencil_blocks`], only the stencils' diagonal blocks), so
-/// it equals the assembled matrix's diagonal (tested). Kinematic vertices get their inertia.
-/// `local` is scratch of `Σ_i |S_i|` blocks.
-#[allow(clippy::too_many_arguments)]
-pub fn hessian_diagonal(
-    model: &Model,
-    inertia: &[Real],
-    y: &[Vec3],
-    hessian: &[VertexHessian],
-    neighbors: &[NeighborTerms],
-    h2: Real,
-    reverse_bond: &[u32],
-    local: &mut Vec<Mat3>,
-    out: &mut [Vec3],
-) {
-    let n = model.vertex_count();
-    // vertex i's stencil diagonal blocks at bond_offsets[i] + i .. bond_offsets[i + 1] + i + 1
-    local.resize(model.bond_neighbor.len() + n, Mat3::ZERO);
-    let offsets: Vec<usize> = (0..=n)
-        .map(|i| model.bond_offsets[i] as usize + i)
-        .collect();
-    let mut blocks = split_by(local, &offsets);
-    blocks.par_iter_mut().enumerate().for_each(|(i, out)| {
-        stencil_blocks(model, y, hessian, neighbors, reverse_bond, i, true, out);
-    });
-    let local = &*local;
-    out.par_iter_mut().enumerate().for_each(|(r, d)| {
-        if model.kinematic[r] {
-            *d = Vec3::splat(inertia[r]);
-            return;
+/// The diagonal entries of `M + h² H` (Wang & Yang 2016's Jacobi preconditioner): per vertex
+/// the diagonal of its block `m_j I + h² Σ_i ∂²W_i/∂y_j²` over the stencils holding j, each
+/// term taken as [`Assembly::assemble`] takes it ([`stencil_blocks`], only the stencils'
+/// diagonal blocks), so it equals the assembled matrix's diagonal (tested). What depends on
+/// the model alone is built once.
+#[derive(Clone, Debug, Default)]
+pub struct HessianDiagonal {
+    /// For each bond i → j, the index of the bond j → i.
+    reverse_bond: Vec<u32>,
+    /// Vertex i's stencil diagonal blocks are `offsets[i]..offsets[i + 1]` of `local`
+    /// (`bond_offsets[i] + i`: position 0 is i, then its bonds).
+    offsets: Vec<usize>,
+    local: Vec<Mat3>,
+}
+
+impl HessianDiagonal {
+    /// The layout for `model`.
+    pub fn new(model: &Model) -> HessianDiagonal {
+        let n = model.vertex_count();
+        let offsets: Vec<usize> = (0..=n)
+            .map(|i| model.bond_offsets[i] as usize + i)
+            .collect();
+        HessianDiagonal {
+            reverse_bond: reverse_bonds(model),
+            local: vec![Mat3::ZERO; offsets[n]],
+            offsets,
         }
-        let mut sum = local[offsets[r]];
-        for k in model.bonds(r) {
-            let i = model.bond_neighbor[k] as usize;
-            // r's position in S_i: 1 + its place among i's bonds
-            sum += local[offsets[i] + 1 + reverse_bond[k] as usize - model.bonds(i).start];
-        }
-        let diagonal = Vec3::new(sum.x_axis.x, sum.y_axis.y, sum.z_axis.z);
-        *d = Vec3::splat(inertia[r]) + diagonal * h2;
-    });
+    }
+
+    /// The diagonal at `y` (pass A's `hessian` and `neighbors` there) into `out`; kinematic
+    /// vertices get their inertia.
+    #[allow(clippy::too_many_arguments)]
+    pub fn compute(
+        &mut self,
+        model: &Model,
+        inertia: &[Real],
+        y: &[Vec3],
+        hessian: &[VertexHessian],
+        neighbors: &[NeighborTerms],
+        h2: Real,
+        out: &mut [Vec3],
+    ) {
+        let reverse_bond = &self.reverse_bond;
+        let mut blocks = split_by(&mut self.local, &self.offsets);
+        blocks.par_iter_mut().enumerate().for_each(|(i, out)| {
+            stencil_blocks(model, y, hessian, neighbors, reverse_bond, i, true, out);
+        });
+        let (local, offsets) = (&self.local, &self.offsets);
+        out.par_iter_mut().enumerate().for_each(|(r, d)| {
+            if model.kinematic[r] {
+                *d = Vec3::splat(inertia[r]);
+                return;
+            }
+            let mut sum = local[offsets[r]];
+            for k in model.bonds(r) {
+                let i = model.bond_neighbor[k] as usize;
+                // r's position in S_i: 1 + its place among i's bonds
+                sum += local[offsets[i] + 1 + reverse_bond[k] as usize - model.bonds(i).start];
+            }
+            let diagonal = Vec3::new(sum.x_axis.x, sum.y_axis.y, sum.z_axis.z);
+            *d = Vec3::splat(inertia[r]) + diagonal * h2;
+        });
+    }
 }
 
 /// For each bond i → j of `model`, the index of the bond j → i.
-pub fn reverse_bonds(model: &Model) -> Vec<u32> {
+fn reverse_bonds(model: &Model) -> Vec<u32> {
     let mut reverse_bond = vec![0u32; model.bond_neighbor.len()];
     for i in 0..model.vertex_count() {
         for k in model.bonds(i) {
@@ -422,23 +442,27 @@ mod tests {
         (model, y)
     }
 
-    /// Pass A's Hessian data and gathered terms at `y`.
-    fn pass_a(model: &Model, y: &[Vec3]) -> (Vec<VertexHessian>, Vec<NeighborTerms>) {
+    /// The deformed cloth with vertex `pinned` kinematic, and pass A's Hessian data and
+    /// gathered terms there.
+    fn system(
+        bending: bool,
+        pinned: usize,
+    ) -> (Model, Vec<Vec3>, Vec<VertexHessian>, Vec<NeighborTerms>) {
+        let (mut model, y) = deformed(bending);
+        model.kinematic[pinned] = true;
         let n = model.vertex_count();
         let mut hessian = vec![VertexHessian::default(); n];
         let terms = (0..n)
-            .map(|i| newton_terms(model, y, i, &mut hessian[i]).0)
+            .map(|i| newton_terms(&model, &y, i, &mut hessian[i]).0)
             .collect();
-        (hessian, terms)
+        (model, y, hessian, terms)
     }
 
     #[test]
     fn assembled_product_equals_the_matrix_free_one_and_is_symmetric() {
         for bending in [false, true] {
-            let (mut model, y) = deformed(bending);
-            model.kinematic[3] = true;
+            let (model, y, hessian, terms) = system(bending, 3);
             let n = model.vertex_count();
-            let (hessian, terms) = pass_a(&model, &y);
             let (h2, extra) = (1e-4, |j: usize| Sym3::from_scale(0.01 * j as Real));
             let mut assembly = Assembly::new(&model);
             assembly.assemble(&model, &model.masses, &y, &hessian, &terms, h2, extra);
@@ -485,26 +509,21 @@ mod tests {
     #[test]
     fn the_hessian_diagonal_is_the_assembled_matrix_diagonal() {
         for bending in [false, true] {
-            let (mut model, y) = deformed(bending);
-            model.kinematic[5] = true;
+            let (model, y, hessian, terms) = system(bending, 5);
             let n = model.vertex_count();
-            let (hessian, terms) = pass_a(&model, &y);
             let h2 = 1e-4;
             let mut assembly = Assembly::new(&model);
             assembly.assemble(&model, &model.masses, &y, &hessian, &terms, h2, |_| {
                 Sym3::ZERO
             });
-            let mut local = Vec::new();
             let mut diagonal = vec![Vec3::ZERO; n];
-            hessian_diagonal(
+            HessianDiagonal::new(&model).compute(
                 &model,
                 &model.masses,
                 &y,
                 &hessian,
                 &terms,
                 h2,
-                &reverse_bonds(&model),
-                &mut local,
                 &mut diagonal,
             );
             let m = &assembly.matrix;

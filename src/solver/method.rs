@@ -9,7 +9,7 @@
 //! | `ppd` (default) | block Jacobi `Δ = D⁻¹ r`, per-vertex step length (Eq. 24–25, 30–32) |
 //! | `ppd-chebyshev` | the same, then Chebyshev semi-iteration (Wang 2015) |
 //! | `ppd-anderson` | the same map, Anderson-accelerated (Peng et al. 2018) |
-//! | `descent` | Wang & Yang 2016: `Δ = α P⁻¹ r` with their Jacobi preconditioner `P = diag(M + h² H)`, the diagonal of the exact Hessian at the iterate (`assembly::hessian_diagonal`; an entry below the mass raised to it), and their step length adjustment |
+//! | `descent` | Wang & Yang 2016: `Δ = α P⁻¹ r` with their Jacobi preconditioner `P = diag(M + h² H)`, the diagonal of the exact Hessian at the iterate (`assembly::HessianDiagonal`; an entry below the mass raised to it), and their step length adjustment |
 //! | `descent-chebyshev` | the same, then Chebyshev semi-iteration (their full method) |
 //! | `newton` | one inexact Newton step: preconditioned CG on `∇²G p = −∇G` with finite-difference Hessian products, Armijo backtracking (`solver::newton`) |
 //!

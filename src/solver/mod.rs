@@ -211,8 +211,7 @@ const CHUNK: usize = 64;
 #[derive(Default)]
 struct WangYangScratch {
     hessian: Vec<hessian::VertexHessian>,
-    reverse_bond: Vec<u32>,
-    local: Vec<Mat3>,
+    layout: assembly::HessianDiagonal,
     diagonal: Vec<Vec3>,
 }
 
@@ -712,18 +711,21 @@ impl Solver {
             .map_or(0.0, |c| c.barrier_energy(model, &state.positions, newton));
         let obstacles = if self.params.method.has_obstacle_barrier() && !model.obstacles.is_empty()
         {
+            // the terms the potential sums, without friction (no lag)
             let frames = obstacle_barrier::frames(model, state.time, state.time);
+            let n = state.positions.len();
+            let mut terms = vec![obstacle_barrier::ObstacleTerm::default(); n];
+            let no_friction = vec![obstacle_barrier::Lag::default(); n];
             let h = self.params.time_step;
-            let energies: Vec<Real> = state
-                .positions
-                .par_iter()
-                .enumerate()
-                .map(|(j, &p)| {
-                    obstacle_barrier::vertex_term(model, &frames, p, j, &Default::default(), h)
-                        .energy
-                })
-                .collect();
-            energies.iter().sum()
+            obstacle_barrier::terms(
+                model,
+                &frames,
+                &state.positions,
+                &no_friction,
+                h,
+                &mut terms,
+            );
+            terms.iter().map(|t| t.energy).sum()
         } else {
             0.0
         };
@@ -1045,14 +1047,14 @@ impl Solver {
     }
 
     /// Pass A with the Hessian data, then the diagonal of `M + h² H` at the iterate
-    /// ([`assembly::hessian_diagonal`]): Wang & Yang's Jacobi preconditioner, evaluated at every
+    /// ([`assembly::HessianDiagonal`]): Wang & Yang's Jacobi preconditioner, evaluated at every
     /// iteration as theirs is.
     fn pass_a_wang_yang(&mut self, model: &Model, h2: Real) {
         let n = self.iterate.len();
         let w = &mut self.wang_yang;
         if w.diagonal.len() != n {
             w.hessian = vec![hessian::VertexHessian::default(); n];
-            w.reverse_bond = assembly::reverse_bonds(model);
+            w.layout = assembly::HessianDiagonal::new(model);
             w.diagonal = vec![Vec3::ZERO; n];
         }
         let y = &self.iterate;
@@ -1066,15 +1068,13 @@ impl Solver {
                     (*t, *b) = kernels::hessian_terms(model, y, c * CHUNK + k, h);
                 }
             });
-        assembly::hessian_diagonal(
+        w.layout.compute(
             model,
             &self.inertia,
             y,
             &w.hessian,
             &self.neighbor_terms,
             h2,
-            &w.reverse_bond,
-            &mut w.local,
             &mut w.diagonal,
         );
     }
