@@ -126,3 +126,72 @@ fn deformation_gradient_is_exact_for_affine_maps_of_a_flat_irregular_mesh() {
         }
     }
 }
+
+/// The bending convention of docs/scenes.md: a sheet rolled isometrically onto a cylinder of
+/// curvature c stores `k_b ℓ_b² c² / 2` per unit area (averaged over the cylinder's direction in
+/// the sheet), at every mesh resolution, regular or irregular, with the default `ℓ_b` (7 mm) and
+/// with an explicit one.
+#[test]
+fn bending_energy_of_a_uniform_curvature_is_the_same_at_every_resolution() {
+    use pericloth::material::{Material, Stretching};
+    use pericloth::mesh::generators;
+    use pericloth::model::{MembraneParams, ModelBuilder, DEFAULT_BENDING_LENGTH};
+    let material = Material::Stretching(Stretching { s0: 800.0, n: 3 });
+    let (side, radius, kb) = (0.4, 0.5, 0.1);
+    for length in [None, Some(0.002)] {
+        let l_b = length.unwrap_or(DEFAULT_BENDING_LENGTH);
+        let expected = kb * 800.0 * l_b * l_b / (2.0 * radius * radius) * side * side;
+        let mut measured = Vec::new();
+        for n in [11, 21, 41] {
+            for jitter in [0.0, 0.25] {
+                let mesh = generators::jittered_grid(side, side, n, n, jitter, 3);
+                let mut mean = 0.0;
+                let directions = 8;
+                for d in 0..directions {
+                    let theta = std::f64::consts::PI * d as Real / directions as Real;
+                    let (sin, cos) = theta.sin_cos();
+                    let energy = |bending: Real| {
+                        let mut b = ModelBuilder::new();
+                        let params = MembraneParams {
+                            material,
+                            bending,
+                            bending_length: length,
+                            ..Default::default()
+                        };
+                        b.add_membrane(&mesh, &params).expect("membrane");
+                        let model = b.build().expect("model");
+                        // roll the x–z sheet onto a cylinder whose axis makes θ with z, lengths
+                        // across the axis kept
+                        let y: Vec<Vec3> = model
+                            .rest_positions
+                            .iter()
+                            .map(|p| {
+                                let (u, v) = (cos * p.x - sin * p.z, sin * p.x + cos * p.z);
+                                let a = u / radius;
+                                let u1 = radius * a.sin();
+                                Vec3::new(
+                                    cos * u1 + sin * v,
+                                    p.y + radius * (1.0 - a.cos()),
+                                    -sin * u1 + cos * v,
+                                )
+                            })
+                            .collect();
+                        elastic_energy(&model, &y)
+                    };
+                    mean += (energy(kb) - energy(0.0)) / expected / directions as Real;
+                }
+                measured.push(mean);
+            }
+        }
+        let (lo, hi) = measured
+            .iter()
+            .fold((Real::INFINITY, 0.0 as Real), |(a, b), &r| {
+                (a.min(r), b.max(r))
+            });
+        assert!(
+            lo > 0.98 && hi < 1.02 && hi - lo < 0.01,
+            "ℓ_b = {l_b}: bending energy / (k_b ℓ_b² c² A / 2) at 11², 21², 41² (regular, \
+             jittered): {measured:?}"
+        );
+    }
+}

@@ -44,6 +44,8 @@ fn report_dict<'py>(
     d.set_item("contact_pairs", r.contact_pairs)?;
     d.set_item("candidate_pairs", r.candidate_pairs)?;
     d.set_item("clamped_vertices", r.clamped_vertices)?;
+    d.set_item("strain_limited", r.strain_limited)?;
+    d.set_item("strain_unresolved", r.strain_unresolved)?;
     let t = PyDict::new(py);
     t.set_item("global", r.timings.global)?;
     t.set_item("broad_phase", r.timings.broad_phase)?;

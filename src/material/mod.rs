@@ -5,10 +5,12 @@
 //! [`Material`] enum dispatches without virtual calls so the kernels stay data-parallel.
 
 mod neo_hookean;
+mod strain_limit;
 mod stretching;
 mod stvk;
 
 pub use neo_hookean::NeoHookean;
+pub use strain_limit::{StrainLimit, StretchBarrier};
 pub use stretching::Stretching;
 pub use stvk::StVenantKirchhoff;
 
@@ -140,6 +142,62 @@ impl Material {
             Material::Stretching(m) => m.s0,
             Material::Stvk(m) => m.s0,
         }
+    }
+}
+
+/// A membrane's law as the kernels evaluate it: the stretching law plus, with a strain limit,
+/// its barrier ([`StretchBarrier`]), at stretches inside `clamp`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Law {
+    /// The stretching law.
+    pub material: Material,
+    /// The strain limit's barrier, if any.
+    pub barrier: Option<StretchBarrier>,
+    /// The stretches the law is evaluated at.
+    pub clamp: StretchClamp,
+}
+
+impl Law {
+    /// The law of `material` with `clamp` and an optional strain `limit`.
+    pub fn new(material: Material, clamp: StretchClamp, limit: &StrainLimit) -> Self {
+        Law {
+            material,
+            barrier: limit.barrier(material.s0()),
+            clamp,
+        }
+    }
+
+    /// Strain-energy density [J/m²].
+    #[inline]
+    pub fn energy_density(&self, s: Vec3) -> Real {
+        self.material.energy_density(s) + self.barrier.map_or(0.0, |b| b.energy_density(s))
+    }
+
+    /// Principal stress, split (the barrier's push adds to `P̂⁺` above, `P̂⁻` below).
+    #[inline]
+    pub fn split_stress(&self, s: Vec3) -> SplitStress {
+        let mut split = self.material.split_stress(s);
+        if let Some(b) = self.barrier {
+            let (plus, minus) = b.split_stress(s);
+            split.plus += plus;
+            split.minus += minus;
+        }
+        split
+    }
+
+    /// Diagonal of the principal tangent.
+    #[inline]
+    pub fn principal_stiffness(&self, s: Vec3) -> Vec3 {
+        self.material.principal_stiffness(s)
+            + self
+                .barrier
+                .map_or(Vec3::ZERO, |b| b.principal_stiffness(s))
+    }
+
+    /// Off-diagonal second derivatives (the barrier has none).
+    #[inline]
+    pub fn principal_cross_stiffness(&self, s: Vec3) -> Vec3 {
+        self.material.principal_cross_stiffness(s)
     }
 }
 

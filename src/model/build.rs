@@ -2,10 +2,18 @@
 
 use super::{weights, Handle, MembraneConstants, Model, Obstacle, RigidMotion, NO_VERTEX};
 use crate::error::{Error, Result};
-use crate::material::{Material, StretchClamp};
+use crate::material::{Law, Material, StrainLimit, StretchClamp};
 use crate::math::{outer, Mat3, Real, Vec3};
 use crate::mesh::TriMesh;
 use serde::{Deserialize, Serialize};
+
+/// The default bending length `ℓ_b` [m]: the mesh spacing of Table 1's cloths at the paper's
+/// sizes (6.0–7.0 mm: the 40K-vertex antependium and cloths over the ball, the skirt, the dress,
+/// the panda's target). The paper's Eq. 41 measures bonds in units of the vertex's longest rest
+/// bond, so its bending rigidity is `k_b δ²` for a mesh of bond length δ; a fixed `ℓ_b = δ_paper`
+/// gives Table 1's `k_b` the paper's effect at the paper's resolution and the same effect at
+/// every other resolution.
+pub const DEFAULT_BENDING_LENGTH: Real = 0.007;
 
 /// Physical parameters of one membrane, in the units of the paper's Table 1.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -16,8 +24,9 @@ pub struct MembraneParams {
     /// Bending stiffness as a multiple of `s₀` (Table 1's `k_b` column).
     pub bending: Real,
     /// Bending reference length `ℓ_b` [m]: the bending energy per unit area of a uniformly
-    /// curved membrane (curvature c) is `k_b ℓ_b² c² / 2`, independent of the mesh. Default: the
-    /// thickness ξ (plate theory: bending rigidity ∝ modulus × thickness²).
+    /// curved membrane (curvature c) is `k_b ℓ_b² c² / 2`, independent of the mesh. Default:
+    /// [`DEFAULT_BENDING_LENGTH`], the bond length of Table 1's meshes, over which the paper's
+    /// Eq. 41 lets its `k_b` act (docs/scenes.md, "Bending").
     pub bending_length: Option<Real>,
     /// Thickness ξ [m]: the distance kept from obstacles and other membranes (paper: "measured
     /// from surface to the mid-surface"). Elasticity is integrated over the mid-surface, so it
@@ -27,6 +36,8 @@ pub struct MembraneParams {
     pub density: Real,
     /// Strain limiter.
     pub clamp: StretchClamp,
+    /// Strict strain limits on the triangles' principal stretches (none by default).
+    pub strain_limit: StrainLimit,
     /// Hourglass control η: stiffness of the in-plane part of the 1-ring's departure from the
     /// best-fit linear map, as a multiple of `s₀` (correspondence peridynamics has zero-energy
     /// modes without it; it vanishes for affine deformations and as the mesh is refined).
@@ -45,6 +56,7 @@ impl Default for MembraneParams {
             thickness: 0.0015,
             density: 0.2,
             clamp: StretchClamp::default(),
+            strain_limit: StrainLimit::default(),
             stabilization: 0.5,
             friction: 0.3,
         }
@@ -97,7 +109,7 @@ impl ModelBuilder {
             ("density", params.density),
             (
                 "bending_length",
-                params.bending_length.unwrap_or(params.thickness),
+                params.bending_length.unwrap_or(DEFAULT_BENDING_LENGTH),
             ),
             ("stabilization", params.stabilization + Real::MIN_POSITIVE),
         ] {
@@ -123,6 +135,10 @@ impl ModelBuilder {
                 params.clamp.min, params.clamp.max
             )));
         }
+        params
+            .strain_limit
+            .validate()
+            .map_err(|m| Error::Model(format!("{name}: {m}")))?;
         let offset = self.positions.len();
         if self.membrane_offsets.is_empty() {
             self.membrane_offsets.push(0);
@@ -137,8 +153,10 @@ impl ModelBuilder {
         self.membranes.push(MembraneConstants {
             material: params.material,
             clamp: params.clamp,
+            strain_limit: params.strain_limit,
+            law: Law::new(params.material, params.clamp, &params.strain_limit),
             bending_stiffness: params.bending * params.material.s0(),
-            bending_length: params.bending_length.unwrap_or(params.thickness),
+            bending_length: params.bending_length.unwrap_or(DEFAULT_BENDING_LENGTH),
             stabilization: params.stabilization,
             thickness: params.thickness,
             density: params.density,
@@ -276,10 +294,17 @@ impl ModelBuilder {
                 shape_tensor(&bond_rest, &bond_weight, bond_range(i), normal).0;
             normal_weight[i] = kappa;
             preconditioner_scale[i] = volumes[i] / kappa;
-            // β_i = 2 k_b ℓ_b² V_i / Σ_j |ξ_ij|⁴ gives the energy density k_b ℓ_b² c² / 2 for a
-            // uniform curvature c (r_ij ≈ c |ξ_ij|² / 2).
+            // β_i = k_b ℓ_b² V_i / (2 ē_i) gives the energy density k_b ℓ_b² c² / 2 of a
+            // cylindrical curvature c (averaged over its direction; bending_moment)
             let length = mc.bending_length;
-            bending_coefficient[i] = 2.0 * mc.bending_stiffness * length * length * volumes[i] / s4;
+            let moment = bending_moment(
+                &bond_rest[bond_range(i)],
+                &bond_weight[bond_range(i)],
+                normal,
+            )
+            .max(1e-6 * s4);
+            bending_coefficient[i] =
+                mc.bending_stiffness * length * length * volumes[i] / (2.0 * moment);
             // In-plane residual r̃ ~ d for an hourglass mode of amplitude d: weigh it like a strain
             // d/|ξ| over the vertex volume, V s₀ η / Σ|ξ|² = η s₀ c_i / 2.
             stabilization_coefficient[i] =
@@ -424,4 +449,45 @@ fn prefix_sum(mut counts: Vec<u32>) -> Vec<u32> {
         counts[k] += counts[k - 1];
     }
     counts
+}
+
+/// `ē_i`: the 1-ring's weighted squared normal residual `Σ_j ω_j (h_j − t·ξ_j)²` per unit
+/// curvature² of a cylinder, averaged over the cylinder's direction — the bending energy the
+/// kernel's `β Σ ω (n̄·r)²` stores per unit β and c² (docs/scenes.md, "Bending").
+///
+/// A surface of curvature c across the tangent direction e lifts bond ξ by `h = c (ξ·e)² / 2`;
+/// the linear fit `F` (the weighted least-squares tilt `t`, Eq. 14) absorbs the part of `h`
+/// linear in ξ (a 1-ring that is not point-symmetric), so the residual is `h − t·ξ`. Three
+/// directions 60° apart average a fourth-degree form in e exactly.
+pub fn bending_moment(bonds: &[Vec3], weights: &[Real], normal: Vec3) -> Real {
+    let e1 = normal.any_orthonormal_vector();
+    let e2 = normal.cross(e1);
+    let planar: Vec<(Real, Real)> = bonds.iter().map(|b| (b.dot(e1), b.dot(e2))).collect();
+    let (mut kxx, mut kxy, mut kyy) = (0.0, 0.0, 0.0);
+    for (&(a, b), &w) in planar.iter().zip(weights) {
+        kxx += w * a * a;
+        kxy += w * a * b;
+        kyy += w * b * b;
+    }
+    let det = kxx * kyy - kxy * kxy;
+    let mut total = 0.0;
+    for k in 0..3 {
+        let (sin, cos) = (k as Real * std::f64::consts::PI / 3.0).sin_cos();
+        let lift = |(a, b): (Real, Real)| 0.5 * (a * cos + b * sin).powi(2);
+        let (mut ga, mut gb) = (0.0, 0.0);
+        for (&p, &w) in planar.iter().zip(weights) {
+            ga += w * lift(p) * p.0;
+            gb += w * lift(p) * p.1;
+        }
+        let (ta, tb) = if det > 1e-12 * (kxx + kyy).powi(2) {
+            ((kyy * ga - kxy * gb) / det, (kxx * gb - kxy * ga) / det)
+        } else {
+            (0.0, 0.0)
+        };
+        for (&p, &w) in planar.iter().zip(weights) {
+            let r = lift(p) - ta * p.0 - tb * p.1;
+            total += w * r * r;
+        }
+    }
+    total / 3.0
 }

@@ -15,12 +15,12 @@ pub mod obstacle_frame;
 pub mod sdf;
 pub mod weights;
 
-pub use build::{MembraneParams, ModelBuilder};
+pub use build::{MembraneParams, ModelBuilder, DEFAULT_BENDING_LENGTH};
 pub use motion::RigidMotion;
 pub use obstacle::{Obstacle, Shape};
 pub use sdf::SignedDistanceGrid;
 
-use crate::material::{Material, StretchClamp};
+use crate::material::{Law, Material, StrainLimit, StretchClamp};
 use crate::math::{Mat3, Real, Vec3};
 
 /// "No vertex" marker in [`Model::bond_wings`].
@@ -33,6 +33,11 @@ pub struct MembraneConstants {
     pub material: Material,
     /// Strain limiter applied before stresses are evaluated.
     pub clamp: StretchClamp,
+    /// Strict bounds on the principal stretches of the membrane's triangles.
+    pub strain_limit: StrainLimit,
+    /// The law the kernels evaluate: `material` with the strain limit's barrier, inside the
+    /// clamp narrowed to the limit.
+    pub law: Law,
     /// Absolute bending stiffness `k_b` [N/m] (the scene gives it as a multiple of `s₀`).
     pub bending_stiffness: Real,
     /// Bending reference length `ℓ_b` [m] (see [`MembraneParams::bending_length`]).

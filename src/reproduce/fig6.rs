@@ -3,10 +3,10 @@
 //! and two numbers per value: the mean dihedral angle between adjacent triangles (how much the
 //! cloth folds and wrinkles) and how far the overhang hangs below the table top.
 //!
-//! Twice: with the scene's bending length ℓ_b = ξ (our k_b means a rigidity k_b ℓ_b²), and
-//! with ℓ_b = 7.1 mm, the antependium's bond length in Table 1: the paper's bending energy
-//! measures bonds in units of the vertex's longest rest bond, so its k_b acts over the bond
-//! length, not the thickness.
+//! Twice: with the default bending length ℓ_b = 7 mm ([`DEFAULT_BENDING_LENGTH`], Table 1's bond
+//! length: the paper's bending energy measures bonds in units of the vertex's longest rest bond,
+//! so its k_b acts over the bond length), and, for contrast, with ℓ_b = ξ (the plate-theory
+//! convention, rigidity k_b ξ², 25 times softer at ξ = 1.4 mm).
 
 use super::data::Table;
 use super::measure::{chain, dihedral_angles, monotone, monotone_within, Trend};
@@ -15,6 +15,7 @@ use super::sim::{render_tiles, sheet, Sim};
 use super::{Check, Context, Figure, Info, Section};
 use crate::error::Result;
 use crate::math::Real;
+use crate::model::DEFAULT_BENDING_LENGTH;
 use crate::render::sheet::Tile;
 
 /// The experiment.
@@ -27,8 +28,11 @@ pub const INFO: Info = Info {
 /// k_b / s₀ of Table 1.
 pub const BENDING: [Real; 4] = [0.0, 0.003, 0.03, 0.3];
 
-/// The antependium's largest mesh size in Table 1 [m]: the paper's bond length.
-pub const PAPER_BOND: Real = 0.0071;
+/// Smallest relative change of each measure across the sweep for a visible effect.
+const VISIBLE: Real = 0.1;
+
+/// The scene's thickness ξ [m] (the contrast sweep's ℓ_b).
+const THICKNESS: Real = 0.0014;
 
 /// Relative noise allowed in the fold measure's trend (runs at neighbouring k_b differ by
 /// this much from contact and friction events alone).
@@ -52,7 +56,7 @@ pub fn run(ctx: &Context) -> Result<Section> {
         ([40, 30], 60, (400, 250)),
         ([54, 40], 90, (480, 300)),
     );
-    let lengths: [Option<Real>; 2] = [None, Some(PAPER_BOND)];
+    let lengths: [Option<Real>; 2] = [None, Some(THICKNESS)];
     ctx.progress
         .length((lengths.len() * BENDING.len() * (frames + 1)) as u64);
     let mut table = Table::new(&[
@@ -71,8 +75,11 @@ pub fn run(ctx: &Context) -> Result<Section> {
     for length in lengths {
         let mut sweep = Sweep {
             label: match length {
-                None => "ℓ_b = ξ (scene default)".into(),
-                Some(l) => format!("ℓ_b = {:.1} mm (paper's bond length)", l * 1e3),
+                None => format!(
+                    "ℓ_b = {:.0} mm (default: Table 1's bond length)",
+                    DEFAULT_BENDING_LENGTH * 1e3
+                ),
+                Some(l) => format!("ℓ_b = ξ = {:.1} mm (plate convention)", l * 1e3),
             },
             folds: Vec::new(),
             hangs: Vec::new(),
@@ -121,8 +128,11 @@ pub fn run(ctx: &Context) -> Result<Section> {
             time = sim.state.time;
             thickness = membrane.thickness;
             let caption = match length {
-                None => format!("k_b = {kb} s0, l_b = xi"),
-                Some(l) => format!("k_b = {kb} s0, l_b = {:.1} mm", l * 1e3),
+                None => format!(
+                    "k_b = {kb} s0, l_b = {:.0} mm",
+                    DEFAULT_BENDING_LENGTH * 1e3
+                ),
+                Some(_) => format!("k_b = {kb} s0, l_b = xi"),
             };
             let snapshot = sim.snapshot(caption);
             sweep.tiles.extend(render_tiles(&sim, &[snapshot], tile));
@@ -172,17 +182,22 @@ pub fn run(ctx: &Context) -> Result<Section> {
     section.setup = format!(
         "`cloth-on-table` at {}×{} ({vertices} vertices, s₀ = 8000 N/m), {frames} frames \
          (t = {time:.2} s) per value of `membrane.bending`, measured on the last frame; once \
-         with the scene's bending length ℓ_b = ξ = {:.1} mm (rigidity k_b ℓ_b²) and once with \
-         `membrane.bending_length` = {:.1} mm, Table 1's bond length (the paper's Eq. 41 \
-         measures bonds in units of the longest rest bond, so its k_b acts over that length).",
+         with the default bending length ℓ_b = {:.0} mm, Table 1's bond length (the paper's \
+         Eq. 41 measures bonds in units of the longest rest bond, so its k_b acts over that \
+         length; rigidity k_b ℓ_b², the same at every resolution: docs/scenes.md, \"Bending\"), \
+         and once, for contrast, with `membrane.bending_length` = ξ = {:.1} mm (plate theory's \
+         convention). A visible effect: each measure monotone in k_b and changed by at least \
+         {:.0} % across the sweep.",
         resolution[0],
         resolution[1],
+        DEFAULT_BENDING_LENGTH * 1e3,
         thickness * 1e3,
-        PAPER_BOND * 1e3
+        VISIBLE * 1e2,
     );
     section.figures.push(Figure {
         image: png_rel,
-        caption: "Last frame per k_b (same camera); top row ℓ_b = ξ, bottom row ℓ_b = 7.1 mm"
+        caption: "Last frame per k_b (same camera); top row ℓ_b = 7 mm (default), bottom row \
+                  ℓ_b = ξ"
             .into(),
         data: vec![csv_rel.clone()],
     });
@@ -197,31 +212,45 @@ pub fn run(ctx: &Context) -> Result<Section> {
         data: vec![csv_rel],
     });
     for s in &sweeps {
+        let fold_change = relative_change(&s.folds);
+        let hang_change = relative_change(&s.hangs);
         section.checks.push(Check::new(
             format!(
                 "{}: a stiffer k_b folds less (mean dihedral angle decreases in k_b, to within \
-                 {:.0} % noise, and by more than {:.0} % overall)",
+                 {:.0} % noise, and by at least {:.0} % across the sweep)",
                 s.label,
                 FOLD_NOISE * 1e2,
-                2.0 * FOLD_NOISE * 1e2
+                VISIBLE * 1e2
             ),
-            monotone_within(&s.folds, Trend::Decreasing, FOLD_NOISE),
+            monotone_within(&s.folds, Trend::Decreasing, FOLD_NOISE) && fold_change >= VISIBLE,
             format!(
-                "mean dihedral angle for k_b/s₀ = 0, 0.003, 0.03, 0.3: {}",
-                chain(&s.folds, |v| format!("{v:.2}°"))
+                "mean dihedral angle for k_b/s₀ = 0, 0.003, 0.03, 0.3: {} ({:+.0} %)",
+                chain(&s.folds, |v| format!("{v:.2}°")),
+                -fold_change * 1e2
             ),
         ));
         section.checks.push(Check::new(
             format!(
-                "{}: a stiffer k_b resists draping (the overhang hangs less far down)",
-                s.label
+                "{}: a stiffer k_b resists draping (the overhang hangs less far down, by at \
+                 least {:.0} % across the sweep)",
+                s.label,
+                VISIBLE * 1e2
             ),
-            monotone(&s.hangs, Trend::Decreasing),
+            monotone(&s.hangs, Trend::Decreasing) && hang_change >= VISIBLE,
             format!(
-                "lowest point below the table top: {}",
-                chain(&s.hangs, |v| format!("{:.1} mm", v * 1e3))
+                "lowest point below the table top: {} ({:+.0} %)",
+                chain(&s.hangs, |v| format!("{:.1} mm", v * 1e3)),
+                -hang_change * 1e2
             ),
         ));
     }
     Ok(section)
+}
+
+/// How far the last value fell below the first, as a fraction of the first (negative: it rose).
+fn relative_change(values: &[Real]) -> Real {
+    match (values.first(), values.last()) {
+        (Some(&a), Some(&b)) if a.abs() > 0.0 => (a - b) / a.abs(),
+        _ => Real::NAN,
+    }
 }

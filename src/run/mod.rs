@@ -401,7 +401,7 @@ pub fn run_scene_with_warnings(
 }
 
 /// The keys every line of `stats.jsonl` has beyond [`FrameStats`]'s fixed fields.
-pub const STEP_STATS_KEYS: [&str; 13] = [
+pub const STEP_STATS_KEYS: [&str; 15] = [
     "linear_iterations",
     "force_residual",
     "force_residual_mean",
@@ -411,6 +411,8 @@ pub const STEP_STATS_KEYS: [&str; 13] = [
     "contact_pairs",
     "candidate_pairs",
     "clamped_vertices",
+    "strain_limited",
+    "strain_unresolved",
     "global_ms",
     "broad_phase_ms",
     "ccd_ms",
@@ -463,6 +465,11 @@ pub struct StepTotals {
     pub candidate_pairs: usize,
     /// Vertices clamped by the final CCD pass, summed over the steps.
     pub clamped_vertices: usize,
+    /// Strain-limit pull-backs, summed over the steps (`solver::strain_limit`).
+    pub strain_limited: usize,
+    /// Triangles that only kinematic vertices kept outside their strain limit (the frame's
+    /// largest count).
+    pub strain_unresolved: usize,
     /// Time by phase, summed over the steps [s].
     pub timings: StepTimings,
 }
@@ -481,6 +488,8 @@ impl StepTotals {
         self.contact_pairs = self.contact_pairs.max(report.contact_pairs);
         self.candidate_pairs = self.candidate_pairs.max(report.candidate_pairs);
         self.clamped_vertices += report.clamped_vertices;
+        self.strain_limited += report.strain_limited;
+        self.strain_unresolved = self.strain_unresolved.max(report.strain_unresolved);
         self.timings += report.timings;
     }
 
@@ -497,6 +506,8 @@ impl StepTotals {
             Value::from(self.contact_pairs),
             Value::from(self.candidate_pairs),
             Value::from(self.clamped_vertices),
+            Value::from(self.strain_limited),
+            Value::from(self.strain_unresolved),
             Value::from(t.global * 1e3),
             Value::from(t.broad_phase * 1e3),
             Value::from(t.ccd * 1e3),

@@ -2,11 +2,11 @@
 //! that names the key.
 
 use crate::io::MeshFormat;
-use crate::material::{Material, StretchClamp};
+use crate::material::{Material, StrainLimit, StretchClamp};
 use crate::math::{Mat3, Real, Vec3};
 use crate::mesh::{generators, TriMesh};
 use crate::model::{sdf, MembraneParams, Obstacle, RigidMotion, Shape, SignedDistanceGrid};
-use crate::solver::SolverParams;
+use crate::solver::{SolverMethod, SolverParams};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -78,6 +78,28 @@ impl Scene {
                 .map_err(|e| format!("membrane.{m}.mesh: {e}"))?;
             if spec.layers == 0 {
                 return Err(format!("membrane.{m}.layers must be ≥ 1"));
+            }
+            let limit = spec.strain_limit;
+            limit.validate().map_err(|e| format!("membrane.{m}.{e}"))?;
+            if limit.is_set() {
+                if self.solver.method != SolverMethod::NewtonPcg {
+                    return Err(format!(
+                        "membrane.{m}.strain_limit needs solver.method = \"newton-pcg\", got \
+                         \"{}\" (the limit's barrier makes the fixed-point methods' Jacobi \
+                         iteration diverge)",
+                        self.solver.method
+                    ));
+                }
+                let (lo, hi) = limit.bounds();
+                if limit.min.is_some_and(|v| v <= spec.clamp.min)
+                    || limit.max.is_some_and(|v| v >= spec.clamp.max)
+                {
+                    return Err(format!(
+                        "membrane.{m}.strain_limit [{lo}, {hi}] must lie inside membrane.{m}.clamp \
+                         [{}, {}]",
+                        spec.clamp.min, spec.clamp.max
+                    ));
+                }
             }
             for (h, handle) in spec.handles.iter().enumerate() {
                 handle
@@ -534,7 +556,7 @@ pub struct MembraneSpec {
     /// Bending stiffness `k_b` as a multiple of `s₀`.
     #[serde(default)]
     pub bending: Real,
-    /// Bending reference length [m] (default: the thickness).
+    /// Bending reference length [m] (default: `model::DEFAULT_BENDING_LENGTH`, 7 mm).
     #[serde(default)]
     pub bending_length: Option<Real>,
     /// Thickness ξ [m].
@@ -546,6 +568,9 @@ pub struct MembraneSpec {
     /// Strain limiter.
     #[serde(default)]
     pub clamp: StretchClamp,
+    /// Strict strain limits `{ min = …, max = … }` on the triangles' principal stretches.
+    #[serde(default)]
+    pub strain_limit: StrainLimit,
     /// Hourglass control (multiple of `s₀`).
     #[serde(default = "default_stabilization")]
     pub stabilization: Real,
@@ -587,6 +612,7 @@ impl MembraneSpec {
             thickness: self.thickness,
             density: self.density,
             clamp: self.clamp,
+            strain_limit: self.strain_limit,
             stabilization: self.stabilization,
             friction: self.friction,
         }

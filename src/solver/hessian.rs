@@ -49,7 +49,7 @@
 //! ([`VertexHessian::project`], the nearest PSD ℍ).
 
 use super::kernels::{gather_bonds, wing_difference, NeighborTerms};
-use crate::material::Material;
+use crate::material::Law;
 use crate::math::{outer, svd::svd3, svd::Svd3, Mat3, Real, Sym3, Vec3};
 use crate::model::Model;
 
@@ -99,7 +99,7 @@ const PAIRS: [(usize, usize); 3] = [(0, 1), (0, 2), (1, 2)];
 impl VertexHessian {
     /// ℍ⁺ at the (clamped) principal stretches `sigma`, with principal stress `psi`, for a
     /// vertex of volume `volume` (the normal is set by the caller).
-    pub fn new(material: &Material, svd: &Svd3, sigma: Vec3, psi: Vec3, volume: Real) -> Self {
+    pub fn new(material: &Law, svd: &Svd3, sigma: Vec3, psi: Vec3, volume: Real) -> Self {
         let diagonal = material.principal_stiffness(sigma);
         let cross = material.principal_cross_stiffness(sigma);
         let principal = project_psd(Sym3 {

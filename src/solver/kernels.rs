@@ -37,7 +37,7 @@
 //! accumulates `M̃`, `S` and `Σ e`.
 
 pub use super::hessian::VertexHessian;
-use crate::material::Material;
+use crate::material::Law;
 use crate::math::{outer, svd::svd3, Mat3, Real, Sym3, Vec3};
 use crate::model::{Model, NO_VERTEX};
 
@@ -163,8 +163,9 @@ fn evaluate<const ENERGY: bool, const HESSIAN: bool>(
 
     let mc = model.membrane(i);
     let svd = svd3(&f);
-    let clamped = mc.clamp.apply(svd.sigma);
-    let split = mc.material.split_stress(clamped);
+    let law = &mc.law;
+    let clamped = law.clamp.apply(svd.sigma);
+    let split = law.split_stress(clamped);
     let p_hat = split.total();
     let volume = model.volumes[i];
     let inv_sigma = clamped.recip();
@@ -180,10 +181,10 @@ fn evaluate<const ENERGY: bool, const HESSIAN: bool>(
     // The secant P̂⁺/λ of Eq. 20/43, raised to the tangent ∂P̂/∂λ where that is stiffer: the
     // force is the exact gradient, so the implicit block must bound its stiffness or the Jacobi
     // update overshoots (A₃ at rest: secant s₀/3, tangent 2s₀).
-    let stiffness = (split.plus * inv_sigma).max(mc.material.principal_stiffness(clamped));
+    let stiffness = (split.plus * inv_sigma).max(law.principal_stiffness(clamped));
     let mut block = Sym3::sandwich_diag(&svd.u, stiffness * model.preconditioner_scale[i]);
     let mut energy = if ENERGY {
-        volume * stretch_energy(&mc.material, clamped, svd.sigma, p_hat)
+        volume * stretch_energy(law, clamped, svd.sigma, p_hat)
     } else {
         0.0
     };
@@ -218,7 +219,7 @@ fn evaluate<const ENERGY: bool, const HESSIAN: bool>(
         }
     }
     if HESSIAN {
-        *hessian = VertexHessian::new(&mc.material, &svd, clamped, p_hat, volume);
+        *hessian = VertexHessian::new(law, &svd, clamped, p_hat, volume);
         hessian.normal = if has_normal { normal } else { Vec3::ZERO };
         hessian.inv_normal_length = if has_normal { inv_normal_length } else { 0.0 };
         hessian.inverse_deformation = if beta > 0.0 || gamma > 0.0 {
@@ -264,8 +265,8 @@ fn evaluate<const ENERGY: bool, const HESSIAN: bool>(
 
 /// Stretching energy density with the clamp's first-order continuation (`σ` beyond `clamped`).
 #[inline]
-fn stretch_energy(material: &Material, clamped: Vec3, sigma: Vec3, p_hat: Vec3) -> Real {
-    material.energy_density(clamped) + p_hat.dot(sigma - clamped)
+fn stretch_energy(law: &Law, clamped: Vec3, sigma: Vec3, p_hat: Vec3) -> Real {
+    law.energy_density(clamped) + p_hat.dot(sigma - clamped)
 }
 
 /// `W̄ = β n̄ n̄ᵀ + γ (I − n̄ n̄ᵀ)`.

@@ -38,6 +38,7 @@ mod persistent;
 mod projected_newton;
 pub mod residual;
 pub mod self_contact;
+pub mod strain_limit;
 
 use crate::contact::ContactParams;
 use crate::error::{Error, Result};
@@ -177,6 +178,10 @@ pub struct StepReport {
     pub candidate_pairs: usize,
     /// Vertices the final CCD pass had to clamp.
     pub clamped_vertices: usize,
+    /// Vertex pull-backs of the strain limit's guarantee ([`strain_limit`]).
+    pub strain_limited: usize,
+    /// Triangles that only kinematic vertices keep outside their strain limit.
+    pub strain_unresolved: usize,
     /// Where the step's time went [s].
     pub timings: StepTimings,
 }
@@ -266,6 +271,8 @@ pub struct Solver {
     /// ([`local::obstacle_free_reach`]; empty — nothing skipped — where the method projects
     /// only once a step, or the obstacles move).
     obstacle_reach: Vec<Real>,
+    /// The triangles under a strain limit (None without one).
+    strain_limiter: Option<strain_limit::StrainLimiter>,
 }
 
 impl Solver {
@@ -298,6 +305,7 @@ impl Solver {
             attachments: Vec::new(),
             inertia: model.masses.clone(),
             obstacle_reach: Vec::new(),
+            strain_limiter: strain_limit::StrainLimiter::new(model),
             wang_yang: WangYangScratch::default(),
         }
     }
@@ -405,6 +413,12 @@ impl Solver {
             report.clamped_vertices = contact.finish_step(model, &mut self.iterate);
             report.contact_pairs = contact.active_pairs;
             report.candidate_pairs = contact.candidates().len();
+        }
+        let clock = Instant::now();
+        let ccd_before = contact_seconds(self);
+        self.keep_strain_limits(model, state, &mut report);
+        timings.local += clock.elapsed().as_secs_f64() - (contact_seconds(self) - ccd_before);
+        if let Some(contact) = self.self_contact.as_ref() {
             timings += contact.timings;
         }
         let clock = Instant::now();
@@ -430,6 +444,44 @@ impl Solver {
         report.timings = timings;
         report.linear_iterations = self.linear_iterations;
         Ok(report)
+    }
+
+    /// The strain limit's guarantee at the step's end ([`strain_limit`]): pull back what is
+    /// outside the bounds, then clamp the contact again from the step's start (both move
+    /// vertices back along the same segments), until neither moves a vertex.
+    fn keep_strain_limits(&mut self, model: &Model, state: &State, report: &mut StepReport) {
+        let Some(limiter) = self.strain_limiter.as_ref() else {
+            return;
+        };
+        let start = &state.positions;
+        for round in 0.. {
+            let out = limiter.limit(start, &mut self.iterate, &model.kinematic);
+            report.strain_limited += out.limited;
+            report.strain_unresolved = out.unresolved;
+            if out.limited == 0 {
+                break;
+            }
+            let Some(contact) = self.self_contact.as_mut() else {
+                break;
+            };
+            if round == strain_limit::CONTACT_ROUNDS {
+                // both guarantees hold at the start: end the step there
+                for (y, (&x, &k)) in self
+                    .iterate
+                    .iter_mut()
+                    .zip(start.iter().zip(&model.kinematic))
+                {
+                    if !k {
+                        *y = x;
+                    }
+                }
+            }
+            let clamped = contact.recertify_from(model, start, &mut self.iterate);
+            report.clamped_vertices += clamped;
+            if clamped == 0 {
+                break;
+            }
+        }
     }
 
     /// Iteration `k` of the step from `state`: the global iteration, the swept obstacle

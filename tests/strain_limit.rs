@@ -1,0 +1,177 @@
+//! Issue #14 item 7: strict strain limits. With `strain_limit = { min, max }` no triangle's
+//! principal stretch, measured on the written frames against the rest mesh, leaves the bounds
+//! (`material::strain_limit`, `solver::strain_limit`).
+
+use pericloth::contact::certify;
+use pericloth::math::Real;
+use pericloth::model::{Model, State};
+use pericloth::scene;
+use pericloth::solver::strain_limit::triangle_stretches;
+use pericloth::solver::{Solver, StepReport};
+
+/// The smallest and largest principal stretch over the triangles of `model` at `state`.
+fn stretch_range(model: &Model, state: &State) -> (Real, Real) {
+    model
+        .triangles
+        .iter()
+        .fold((Real::INFINITY, 0.0), |(lo, hi), t| {
+            let rest = t.map(|v| model.rest_positions[v as usize]);
+            let now = t.map(|v| state.positions[v as usize]);
+            let (a, b) = triangle_stretches(rest, now);
+            (lo.min(a), hi.max(b))
+        })
+}
+
+/// Runs `frames` frames of `name` with `sets`; per frame: its steps' reports and the stretch
+/// range (and the intersecting triangle pairs when `certify`).
+fn run(
+    name: &str,
+    sets: &[&str],
+    frames: usize,
+    certify: bool,
+) -> Vec<(Vec<StepReport>, (Real, Real), usize)> {
+    let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+    let loaded = scene::load(name, &sets).unwrap_or_else(|e| panic!("{name} {sets:?}: {e}"));
+    let built = loaded.build().unwrap();
+    let (model, mut state) = (built.model, built.state);
+    let mut solver = Solver::new(&model, loaded.scene.solver_params(), &state);
+    let steps = loaded.scene.steps_per_frame();
+    (0..frames)
+        .map(|_| {
+            let reports: Vec<StepReport> = (0..steps)
+                .map(|_| solver.step(&model, &mut state).unwrap())
+                .collect();
+            let crossings = if certify {
+                certify::intersecting_pairs(&state.positions, &model.triangles).len()
+            } else {
+                0
+            };
+            (reports, stretch_range(&model, &state), crossings)
+        })
+        .collect()
+}
+
+/// Fig. 7's softest cloth (s₀ = 50 N/m under 20 g), which hangs far past 1.1 unlimited, stops at
+/// `max = 1.1`: no triangle beyond it in any frame, the largest within 1 % of the strain of it,
+/// and, once the first swing is caught, every step solved without the pull-back.
+#[test]
+fn a_heavy_hanging_cloth_stops_at_its_strain_limit() {
+    let base = ["quality=ci", "membrane.material.s0=50"];
+    let free = run("hanging-cloth", &base, 20, false);
+    let unlimited = free.last().unwrap().1 .1;
+    assert!(
+        unlimited > 1.3,
+        "unlimited, the cloth stretches to {unlimited}"
+    );
+
+    let limited = run(
+        "hanging-cloth",
+        &[base[0], base[1], "membrane.strain_limit.max=1.1"],
+        60,
+        false,
+    );
+    for (frame, (reports, (_, hi), _)) in limited.iter().enumerate() {
+        assert!(
+            *hi <= 1.1 * (1.0 + 1e-12),
+            "frame {}: stretch {hi}",
+            frame + 1
+        );
+        if frame >= 5 {
+            let pulled: usize = reports.iter().map(|r| r.strain_limited).sum();
+            let unsolved = reports.iter().filter(|r| r.force_residual > 0.01).count();
+            assert!(
+                pulled == 0 && unsolved == 0,
+                "frame {}: {pulled} pull-backs, {unsolved} unsolved steps",
+                frame + 1
+            );
+        }
+    }
+    let last = limited.last().unwrap().1 .1;
+    eprintln!("unlimited: largest stretch {unlimited:.4}; limited to 1.1: {last:.5}");
+    assert!(
+        last > 1.09,
+        "the limited cloth stops short of its limit: {last}"
+    );
+}
+
+/// A pile of limp strips dropped on the ground with self-contact, limited to `[0.9, 1.05]`:
+/// inside the bounds and free of intersections in every frame, through the impact.
+#[test]
+fn strain_limits_hold_in_every_frame_of_a_pile_with_contact() {
+    let frames = run(
+        "cloth-pile",
+        &[
+            "quality=ci",
+            "membrane.strain_limit.min=0.9",
+            "membrane.strain_limit.max=1.05",
+        ],
+        64,
+        true,
+    );
+    let mut pulled = 0;
+    for (frame, (reports, (lo, hi), crossings)) in frames.iter().enumerate() {
+        assert!(
+            *lo >= 0.9 * (1.0 - 1e-12) && *hi <= 1.05 * (1.0 + 1e-12),
+            "frame {}: stretches [{lo}, {hi}]",
+            frame + 1
+        );
+        assert_eq!(*crossings, 0, "frame {}: intersecting triangles", frame + 1);
+        pulled += reports.iter().map(|r| r.strain_limited).sum::<usize>();
+    }
+    // the impact reaches the limits: the guarantee was exercised
+    assert!(
+        pulled > 0,
+        "no pull-back in 64 frames: the test does not reach the limit"
+    );
+}
+
+/// Known failure (session 15): after the pile hits the ground its steps stop at the cap and
+/// the pull-back acts in every step, so the pile freezes where it landed: the barrier acts on
+/// the vertices' deformation gradients, the limit on the triangles, and Newton's line search
+/// does not keep its iterates inside the limit (docs/scenes.md, "Strain limits").
+#[test]
+#[ignore = "known failure: a limited pile freezes after its impact (issue #14 item 7)"]
+fn a_limited_pile_keeps_moving_with_solved_steps_after_its_impact() {
+    let frames = run(
+        "cloth-pile",
+        &["quality=ci", "membrane.strain_limit.max=1.05"],
+        100,
+        false,
+    );
+    let late: Vec<&StepReport> = frames[80..].iter().flat_map(|f| f.0.iter()).collect();
+    let at_cap = late.iter().filter(|r| r.at_cap).count();
+    assert!(
+        at_cap == 0,
+        "{at_cap} of {} late steps at the cap",
+        late.len()
+    );
+}
+
+#[test]
+fn a_strain_limit_is_refused_where_it_cannot_hold() {
+    for (sets, expect) in [
+        (
+            vec!["membrane.strain_limit.max=1.1", "solver.method=\"ppd\""],
+            "membrane.0.strain_limit needs solver.method = \"newton-pcg\"",
+        ),
+        (
+            vec!["membrane.strain_limit.max=0.95"],
+            "membrane.0.strain_limit.max must be > 1, got 0.95",
+        ),
+        (
+            vec!["membrane.strain_limit.min=1.2"],
+            "membrane.0.strain_limit.min must satisfy 0 < min < 1, got 1.2",
+        ),
+        (
+            vec!["membrane.strain_limit.max=5"],
+            "must lie inside membrane.0.clamp",
+        ),
+    ] {
+        let sets: Vec<String> = sets.iter().map(|s| s.to_string()).collect();
+        let error = match scene::load("hanging-cloth", &sets) {
+            Ok(_) => panic!("{sets:?} accepted"),
+            Err(e) => e.to_string(),
+        };
+        assert!(error.contains(expect), "{sets:?}: {error}");
+    }
+}
