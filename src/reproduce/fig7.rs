@@ -10,6 +10,7 @@ use super::sim::{render_tiles, sheet, Sim};
 use super::{Check, Context, Figure, Info, Section};
 use crate::error::Result;
 use crate::math::{Real, Vec3};
+use crate::solver::strain_limit::triangle_stretches;
 use crate::solver::SolverMethod;
 
 /// The experiment.
@@ -29,7 +30,7 @@ pub fn run(ctx: &Context) -> Result<Section> {
         (20, 60, (320, 400)),
         (40, 60, (400, 500)),
     );
-    ctx.progress.length(((S0.len() + 1 + ACCELERATED.len()) * (frames + 1)) as u64);
+    ctx.progress.length(((S0.len() + 2 + ACCELERATED.len()) * (frames + 1)) as u64);
     let mut tiles = Vec::new();
     let mut table = Table::new(&[
         "s0_N_per_m",
@@ -140,6 +141,7 @@ pub fn run(ctx: &Context) -> Result<Section> {
         ctx.progress.advance(1);
     }
     let (vertices, time, rest, g) = summary;
+    let limited = limited_run(ctx, resolution, frames)?;
     let scene_iterations = crate::scene::load("hanging-cloth", &[])?.scene.solver.max_iterations;
     let (csv, csv_rel) = ctx.file("stretch.csv")?;
     table.write(&csv)?;
@@ -302,7 +304,109 @@ pub fn run(ctx: &Context) -> Result<Section> {
             ),
         ));
     }
+    // beyond the paper: the softest cloth under a strict strain limit
+    let Limited {
+        largest,
+        mean: limited_mean,
+        pulled,
+        late_pulled,
+        late_unsolved,
+        seconds,
+    } = limited;
+    section.checks.push(Check::new(
+        format!(
+            "beyond the paper: with `membrane.strain_limit.max = {LIMIT}` the softest cloth \
+             (s₀ = 50) stops at its limit — no triangle's stretch above it after any step, the \
+             largest within 10 % of the strain of it, and it hangs shorter than unlimited"
+        ),
+        (1.0 + 0.9 * (LIMIT - 1.0)..=LIMIT * (1.0 + 1e-12)).contains(&largest)
+            && limited_mean < mean[0],
+        format!(
+            "largest triangle stretch over every step {largest:.4}; mean hanging length \
+             {limited_mean:.4} m against {:.4} m unlimited; {pulled} pull-backs, {seconds:.1} s",
+            mean[0]
+        ),
+    ));
+    section.checks.push(Check::new(
+        format!(
+            "… and after its release (frame {SETTLE_FRAMES} on) the solve's barrier holds it: \
+             every step solved, no pull-back"
+        ),
+        late_pulled == 0 && late_unsolved == 0,
+        format!("{late_pulled} pull-backs and {late_unsolved} unsolved steps after frame {SETTLE_FRAMES}"),
+    ));
     Ok(section)
+}
+
+/// The strict strain limit of the limited run [stretch].
+const LIMIT: Real = 1.1;
+
+/// Frames of the limited run's release (its first swing) before its steps are judged.
+const SETTLE_FRAMES: usize = 5;
+
+/// What the limited run measured.
+struct Limited {
+    /// The largest triangle stretch after any step.
+    largest: Real,
+    /// The mean hanging length over the second half [m].
+    mean: Real,
+    /// Vertex pull-backs in all.
+    pulled: usize,
+    /// Pull-backs and unsolved steps after the first [`SETTLE_FRAMES`] frames.
+    late_pulled: usize,
+    late_unsolved: usize,
+    /// Wall time [s].
+    seconds: Real,
+}
+
+/// `hanging-cloth` at s₀ = 50 with `strain_limit.max = LIMIT` ([`Limited`]).
+fn limited_run(
+    ctx: &Context,
+    resolution: usize,
+    frames: usize,
+) -> Result<Limited> {
+    ctx.progress.message(&format!("s₀ = 50 N/m, strain_limit.max = {LIMIT}"));
+    let overrides = vec![
+        format!("quality={}", if ctx.quick() { "ci" } else { "default" }),
+        format!("membrane.mesh.resolution=[{resolution},{resolution}]"),
+        "membrane.material.s0=50".to_string(),
+        format!("membrane.strain_limit.max={LIMIT}"),
+    ];
+    let mut sim = Sim::load("hanging-cloth", &overrides)?;
+    let top = top_of_handles(&sim);
+    let clock = std::time::Instant::now();
+    let (mut largest, mut lengths, mut pulled) = (0.0 as Real, Vec::new(), 0);
+    let mut late = (0, 0);
+    for _ in 0..frames {
+        sim.advance_frame(&mut |sim, report| {
+            pulled += report.strain_limited;
+            if sim.frame >= SETTLE_FRAMES {
+                late.0 += report.strain_limited;
+                late.1 += (report.force_residual > sim.solver.params.force_tolerance) as usize;
+            }
+            let (rest, now) = (&sim.model.rest_positions, &sim.state.positions);
+            for t in &sim.model.triangles {
+                let (_, hi) = triangle_stretches(
+                    t.map(|v| rest[v as usize]),
+                    t.map(|v| now[v as usize]),
+                );
+                largest = largest.max(hi);
+            }
+            lengths.push(top - now.iter().map(|p| p.y).fold(Real::INFINITY, Real::min));
+        })?;
+        ctx.progress.advance(1);
+    }
+    ctx.progress.advance(1);
+    let half = &lengths[lengths.len() / 2..];
+    let mean = half.iter().sum::<Real>() / half.len().max(1) as Real;
+    Ok(Limited {
+        largest,
+        mean,
+        pulled,
+        late_pulled: late.0,
+        late_unsolved: late.1,
+        seconds: clock.elapsed().as_secs_f64(),
+    })
 }
 
 /// Accelerated methods run on the stiffest cloth at the scene's own settings.
