@@ -4,23 +4,9 @@
 
 use pericloth::contact::certify;
 use pericloth::math::Real;
-use pericloth::model::{Model, State};
 use pericloth::scene;
-use pericloth::solver::strain_limit::triangle_stretches;
+use pericloth::solver::strain_limit::stretch_range;
 use pericloth::solver::{Solver, StepReport};
-
-/// The smallest and largest principal stretch over the triangles of `model` at `state`.
-fn stretch_range(model: &Model, state: &State) -> (Real, Real) {
-    model
-        .triangles
-        .iter()
-        .fold((Real::INFINITY, 0.0), |(lo, hi), t| {
-            let rest = t.map(|v| model.rest_positions[v as usize]);
-            let now = t.map(|v| state.positions[v as usize]);
-            let (a, b) = triangle_stretches(rest, now);
-            (lo.min(a), hi.max(b))
-        })
-}
 
 /// Runs `frames` frames of `name` with `sets`; per frame: its steps' reports and the stretch
 /// range (and the intersecting triangle pairs when `certify`).
@@ -46,7 +32,7 @@ fn run(
             } else {
                 0
             };
-            (reports, stretch_range(&model, &state), crossings)
+            (reports, stretch_range(&model, &state.positions), crossings)
         })
         .collect()
 }

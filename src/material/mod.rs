@@ -158,15 +158,6 @@ pub struct Law {
 }
 
 impl Law {
-    /// The law of `material` with `clamp` and an optional strain `limit`.
-    pub fn new(material: Material, clamp: StretchClamp, limit: &StrainLimit) -> Self {
-        Law {
-            material,
-            barrier: limit.barrier(material.s0()),
-            clamp,
-        }
-    }
-
     /// Strain-energy density [J/m²].
     #[inline]
     pub fn energy_density(&self, s: Vec3) -> Real {

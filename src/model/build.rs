@@ -2,7 +2,7 @@
 
 use super::{weights, Handle, MembraneConstants, Model, Obstacle, RigidMotion, NO_VERTEX};
 use crate::error::{Error, Result};
-use crate::material::{Law, Material, StrainLimit, StretchClamp};
+use crate::material::{Material, StrainLimit, StretchClamp};
 use crate::math::{outer, Mat3, Real, Vec3};
 use crate::mesh::TriMesh;
 use serde::{Deserialize, Serialize};
@@ -154,7 +154,7 @@ impl ModelBuilder {
             material: params.material,
             clamp: params.clamp,
             strain_limit: params.strain_limit,
-            law: Law::new(params.material, params.clamp, &params.strain_limit),
+            barrier: params.strain_limit.barrier(params.material.s0()),
             bending_stiffness: params.bending * params.material.s0(),
             bending_length: params.bending_length.unwrap_or(DEFAULT_BENDING_LENGTH),
             stabilization: params.stabilization,

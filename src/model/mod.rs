@@ -20,7 +20,7 @@ pub use motion::RigidMotion;
 pub use obstacle::{Obstacle, Shape};
 pub use sdf::SignedDistanceGrid;
 
-use crate::material::{Law, Material, StrainLimit, StretchClamp};
+use crate::material::{Law, Material, StrainLimit, StretchBarrier, StretchClamp};
 use crate::math::{Mat3, Real, Vec3};
 
 /// "No vertex" marker in [`Model::bond_wings`].
@@ -35,9 +35,9 @@ pub struct MembraneConstants {
     pub clamp: StretchClamp,
     /// Strict bounds on the principal stretches of the membrane's triangles.
     pub strain_limit: StrainLimit,
-    /// The law the kernels evaluate: `material` with the strain limit's barrier, inside the
-    /// clamp narrowed to the limit.
-    pub law: Law,
+    /// The strain limit's barrier in the solve (`strain_limit.barrier(s₀)`, kept so that the
+    /// kernels do not rebuild it at every evaluation).
+    pub barrier: Option<StretchBarrier>,
     /// Absolute bending stiffness `k_b` [N/m] (the scene gives it as a multiple of `s₀`).
     pub bending_stiffness: Real,
     /// Bending reference length `ℓ_b` [m] (see [`MembraneParams::bending_length`]).
@@ -63,6 +63,18 @@ pub struct Handle {
     /// vertex: prescribed from the next step on in place of `motion`, reached at its end along
     /// the same swept path as a scripted motion.
     pub targets: Option<Vec<Vec3>>,
+}
+
+impl MembraneConstants {
+    /// The law the kernels evaluate: `material` with the strain limit's barrier, inside `clamp`.
+    #[inline]
+    pub fn law(&self) -> Law {
+        Law {
+            material: self.material,
+            barrier: self.barrier,
+            clamp: self.clamp,
+        }
+    }
 }
 
 impl Handle {

@@ -10,7 +10,7 @@ use super::sim::{render_tiles, sheet, Sim};
 use super::{Check, Context, Figure, Info, Section};
 use crate::error::Result;
 use crate::math::{Real, Vec3};
-use crate::solver::strain_limit::triangle_stretches;
+use crate::solver::strain_limit::stretch_range;
 use crate::solver::SolverMethod;
 
 /// The experiment.
@@ -380,18 +380,12 @@ fn limited_run(
     for _ in 0..frames {
         sim.advance_frame(&mut |sim, report| {
             pulled += report.strain_limited;
+            largest = largest.max(stretch_range(&sim.model, &sim.state.positions).1);
             if sim.frame >= SETTLE_FRAMES {
                 late.0 += report.strain_limited;
                 late.1 += (report.force_residual > sim.solver.params.force_tolerance) as usize;
             }
-            let (rest, now) = (&sim.model.rest_positions, &sim.state.positions);
-            for t in &sim.model.triangles {
-                let (_, hi) = triangle_stretches(
-                    t.map(|v| rest[v as usize]),
-                    t.map(|v| now[v as usize]),
-                );
-                largest = largest.max(hi);
-            }
+            let now = &sim.state.positions;
             lengths.push(top - now.iter().map(|p| p.y).fold(Real::INFINITY, Real::min));
         })?;
         ctx.progress.advance(1);

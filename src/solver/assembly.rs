@@ -88,6 +88,34 @@ impl BlockCsr {
     }
 }
 
+/// Every vertex's stencil blocks at `y` into `local` (vertex i's at `offsets[i]..offsets[i+1]`;
+/// only the diagonal blocks with `diagonal_only`), in parallel.
+#[allow(clippy::too_many_arguments)]
+fn fill_stencils(
+    model: &Model,
+    y: &[Vec3],
+    hessian: &[VertexHessian],
+    neighbors: &[NeighborTerms],
+    reverse_bond: &[u32],
+    local: &mut [Mat3],
+    offsets: &[usize],
+    diagonal_only: bool,
+) {
+    let mut blocks = split_by(local, offsets);
+    blocks.par_iter_mut().enumerate().for_each(|(i, out)| {
+        stencil_blocks(
+            model,
+            y,
+            hessian,
+            neighbors,
+            reverse_bond,
+            i,
+            diagonal_only,
+            out,
+        );
+    });
+}
+
 /// `data` split at `offsets` (`offsets[0] = 0`, last = `data.len()`).
 pub fn split_by<'a, T>(mut data: &'a mut [T], offsets: &[usize]) -> Vec<&'a mut [T]> {
     let mut parts = Vec::with_capacity(offsets.len().saturating_sub(1));
@@ -191,11 +219,16 @@ impl Assembly {
         h2: Real,
         diagonal: impl Fn(usize) -> Sym3 + Sync,
     ) {
-        let reverse_bond = &self.reverse_bond;
-        let mut local = split_by(&mut self.local, &self.local_offsets);
-        local.par_iter_mut().enumerate().for_each(|(i, out)| {
-            stencil_blocks(model, y, hessian, neighbors, reverse_bond, i, false, out);
-        });
+        fill_stencils(
+            model,
+            y,
+            hessian,
+            neighbors,
+            &self.reverse_bond,
+            &mut self.local,
+            &self.local_offsets,
+            false,
+        );
         let (local, slots) = (&self.local, &self.slots);
         let (source_offsets, sources) = (&self.source_offsets, &self.sources);
         let diagonal_entry = &self.matrix.diagonal;
@@ -272,12 +305,17 @@ impl HessianDiagonal {
         h2: Real,
         out: &mut [Vec3],
     ) {
-        let reverse_bond = &self.reverse_bond;
-        let mut blocks = split_by(&mut self.local, &self.offsets);
-        blocks.par_iter_mut().enumerate().for_each(|(i, out)| {
-            stencil_blocks(model, y, hessian, neighbors, reverse_bond, i, true, out);
-        });
-        let (local, offsets) = (&self.local, &self.offsets);
+        fill_stencils(
+            model,
+            y,
+            hessian,
+            neighbors,
+            &self.reverse_bond,
+            &mut self.local,
+            &self.offsets,
+            true,
+        );
+        let (local, offsets, reverse_bond) = (&self.local, &self.offsets, &self.reverse_bond);
         out.par_iter_mut().enumerate().for_each(|(r, d)| {
             if model.kinematic[r] {
                 *d = Vec3::splat(inertia[r]);

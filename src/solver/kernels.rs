@@ -163,7 +163,7 @@ fn evaluate<const ENERGY: bool, const HESSIAN: bool>(
 
     let mc = model.membrane(i);
     let svd = svd3(&f);
-    let law = &mc.law;
+    let law = &mc.law();
     let clamped = law.clamp.apply(svd.sigma);
     let split = law.split_stress(clamped);
     let p_hat = split.total();

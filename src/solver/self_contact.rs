@@ -831,7 +831,6 @@ impl SelfContact {
     /// pull-back moved vertices back along their segments from it); returns the clamped count.
     pub fn recertify_from(&mut self, model: &Model, start: &[Vec3], y: &mut [Vec3]) -> usize {
         self.certify(start);
-        self.ensure_boxes(model, y);
-        self.clamp_from_safe(model, y, 0.0).clamped
+        self.finish_step(model, y)
     }
 }

@@ -67,6 +67,18 @@ fn squared_stretches(g: (Real, Real, Real), d1: Vec3, d2: Vec3) -> (Real, Real) 
     (half - root, half + root)
 }
 
+/// The smallest and largest principal stretch over the triangles of `model` at `positions`.
+pub fn stretch_range(model: &Model, positions: &[Vec3]) -> (Real, Real) {
+    model
+        .triangles
+        .iter()
+        .fold((Real::INFINITY, 0.0), |(lo, hi), t| {
+            let rest = t.map(|v| model.rest_positions[v as usize]);
+            let (a, b) = triangle_stretches(rest, t.map(|v| positions[v as usize]));
+            (lo.min(a), hi.max(b))
+        })
+}
+
 /// The principal stretches `(λ_min, λ_max)` of triangle `rest` deformed to `now`.
 pub fn triangle_stretches(rest: [Vec3; 3], now: [Vec3; 3]) -> (Real, Real) {
     let g = rest_gram_inverse(rest).unwrap_or((Real::NAN, Real::NAN, Real::NAN));
@@ -156,7 +168,8 @@ impl StrainLimiter {
     pub fn limit(&self, start: &[Vec3], end: &mut [Vec3], kinematic: &[bool]) -> StrainOutcome {
         let mut outcome = StrainOutcome::default();
         let mut fraction: Vec<Real> = Vec::new();
-        for round in 0.. {
+        let mut round = 0;
+        loop {
             let outside = self.outside(end);
             if outside.is_empty() {
                 return outcome;
@@ -196,8 +209,8 @@ impl StrainLimiter {
                 fraction[v] = 1.0;
             }
             outcome.limited += touched.len();
+            round += 1;
         }
-        unreachable!("the loop returns")
     }
 }
 
