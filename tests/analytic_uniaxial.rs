@@ -30,7 +30,7 @@ mod common;
 use common::{a3_prime, a3_stretch};
 
 use pericloth::material::{Material, Stretching};
-use pericloth::math::{Real, Vec3};
+use pericloth::math::{Mat3, Real, Vec3};
 use pericloth::mesh::{generators, TriMesh};
 use pericloth::model::{MembraneParams, Model, ModelBuilder, RigidMotion, State};
 use pericloth::solver::{elastic_gradient, Solver, SolverParams};
@@ -240,13 +240,13 @@ fn strip_stretch_matches_the_analytic_a3_solution() {
 /// The same on an irregular mesh (jittered 0.3, random diagonals) of the default resolution.
 ///
 /// With unit bond weights the correspondence model was ~50 % too soft here (λ = 1.443 for
-/// λ* = 1.3, getting worse with refinement); the first-moment bond weights of
-/// `model::weights` bring it within 5 %.
+/// λ* = 1.3, getting worse with refinement); the patch-test bond weights of `model::weights`
+/// bring it within 1.4 % (measured 1.32 %; 5 % asked).
 #[test]
 fn strip_stretch_matches_the_analytic_solution_on_an_irregular_mesh() {
     let o = run(41, 0.3, 1.3);
     assert!(
-        o.strain_error < 0.05,
+        o.strain_error < 0.02,
         "λ = {} vs analytic {}: strain error {:.3} %",
         o.stretch,
         o.exact,
@@ -295,22 +295,60 @@ fn affine_stretch_is_an_interior_equilibrium_on_the_regular_grid() {
     }
 }
 
-/// The same on an irregular mesh. KNOWN FAILURE: the interior force at the affine state is of
-/// the order of a bond force and does not decrease under refinement — measured max |f_i| / (P δ)
-/// = 1.34 / 1.61 / 1.71 (nx = 41 / 81 / 161, jitter 0.3) with unit weights, 0.77 / 1.22 / 1.44
-/// with the first-moment weights (which remove the mean bias: the strip test above passes, but
-/// the vertex-to-vertex variation of V K⁻¹ still leaves an oscillating force).
+/// The same on an irregular mesh (jitter 0.3): zero to rounding. Before the patch-test weights
+/// of `model::weights` it was of the order of a bond force and did not fall under refinement:
+/// max |f_i| / (P δ) = 1.34 / 1.61 / 1.71 (nx = 41 / 81 / 161) with unit weights, 0.77 / 1.22 /
+/// 1.44 with first-moment weights.
 #[test]
-#[ignore = "known failure: correspondence model fails the patch test on irregular meshes"]
 fn affine_stretch_is_an_interior_equilibrium_on_an_irregular_mesh() {
     let r: Vec<Real> = [41, 81, 161]
         .iter()
         .map(|&nx| interior_patch_residual(nx, 0.3))
         .collect();
-    eprintln!("jittered grid nx 41, 81, 161: interior force / (P δ) = {r:.3?}");
+    let shown: Vec<String> = r.iter().map(|r| format!("{r:.2e}")).collect();
+    eprintln!("jittered grid nx 41, 81, 161: interior force / (P δ) = {shown:?}");
     assert!(
-        r.iter().all(|&r| r < 1e-2),
+        r.iter().all(|&r| r < 1e-9),
         "interior force at an affine state (× P δ) for nx 41, 81, 161: {r:.3?}"
+    );
+}
+
+/// Any affine state, not only the uniaxial one: an in-plane stretch with shear, then a rotation
+/// out of the plane and a translation, leaves no interior force on the jittered strip.
+#[test]
+fn a_sheared_rotated_affine_state_is_an_interior_equilibrium_on_an_irregular_mesh() {
+    let s = strip(41, 0.3, 0.0);
+    let model = &s.model;
+    let x = &model.rest_positions;
+    let rotation = Mat3::from_axis_angle(Vec3::new(1.0, 2.0, -0.5).normalize(), 0.7);
+    let y: Vec<Vec3> = x
+        .iter()
+        .map(|p| {
+            let sheared = Vec3::new(1.2 * p.x + 0.15 * p.z, p.y, -0.1 * p.x + 0.9 * p.z);
+            rotation * sheared + Vec3::new(0.3, -1.0, 2.0)
+        })
+        .collect();
+    let g = elastic_gradient(model, &y);
+    let spacing = LENGTH / 40.0;
+    let margin = 2.5 * spacing;
+    let worst = (0..x.len())
+        .filter(|&i| x[i].x.abs() < LENGTH / 2.0 - margin && x[i].z.abs() < WIDTH / 2.0 - margin)
+        .map(|i| g[i].length())
+        .fold(0.0, Real::max);
+    // a bond's force at this strain: the larger principal stress (~ s₀ × 0.2 strain) × δ
+    let bond_force = S0 * 0.2 * spacing;
+    let edge = (0..x.len())
+        .filter(|&i| x[i].x.abs() > LENGTH / 2.0 - 1e-9)
+        .map(|i| g[i].length())
+        .fold(0.0, Real::max);
+    assert!(
+        edge > 1e-3 * bond_force,
+        "the state is stressed: edge force {edge:e} N"
+    );
+    assert!(
+        worst < 1e-9 * bond_force,
+        "interior force at a sheared affine state: {:.3e} × a bond force",
+        worst / bond_force
     );
 }
 

@@ -254,14 +254,19 @@ impl ModelBuilder {
         // bond weights with a vanishing tangential first moment (model::weights)
         let bond_range =
             |i: usize| adjacency.bond_offsets[i] as usize..adjacency.bond_offsets[i + 1] as usize;
-        let bond_weight = weights::first_moment_weights(&weights::BondGraph {
+        let graph = weights::BondGraph {
             positions: &self.positions,
             offsets: &adjacency.bond_offsets,
             neighbor: &adjacency.bond_neighbor,
             normals: &rest_normals,
             interior: &interior,
-            moments: &bond_rest,
-        });
+            rest: &bond_rest,
+        };
+        let bond_weight = weights::patch_test_weights(&graph, &volumes);
+        let bond_weight_back: Vec<Real> = weights::reverse_bonds(&graph)
+            .into_iter()
+            .map(|r| bond_weight[r])
+            .collect();
         // second pass: shape tensors (Eq. 13) with the weights, and the per-vertex constants
         let mut inverse_shape_tensor = vec![Mat3::IDENTITY; n];
         let mut normal_weight = vec![0.0; n];
@@ -351,6 +356,7 @@ impl ModelBuilder {
             bond_offsets: adjacency.bond_offsets,
             bond_neighbor: adjacency.bond_neighbor,
             bond_rest,
+            bond_weight_back,
             bond_weight,
             bond_wings: adjacency.bond_wings,
             fan_offsets: adjacency.fan_offsets,

@@ -121,10 +121,13 @@ pub struct Model {
     pub bond_neighbor: Vec<u32>,
     /// Rest bond `ξ_ij = x_j − x_i`.
     pub bond_rest: Vec<Vec3>,
-    /// Bond weight `ω_ij = ω_ji` (Eq. 13–14's influence function): close to 1, chosen so that
-    /// the first moment `Σ_j ω_ij ξ_ij` vanishes in the tangent plane of interior vertices (the
-    /// patch test on irregular meshes; see [`weights`]).
+    /// Bond weight `ω_ij` of bond `i → j` (Eq. 13–14's influence function, directed: `ω_ij`
+    /// need not equal `ω_ji`): 1 on point-symmetric 1-rings, elsewhere the positive weights
+    /// closest to 1 with which an affine state leaves no interior force (the patch test on
+    /// irregular meshes; see [`weights`]).
     pub bond_weight: Vec<Real>,
+    /// Per bond `j → i`, the weight `ω_ij` of its reverse (what a gather at j reads of i's terms).
+    pub bond_weight_back: Vec<Real>,
     /// For bond `i → j`: `[k₊, k₋]` with triangles `(i, k₊, j)` and `(i, j, k₋)` counter-clockwise
     /// ([`NO_VERTEX`] on a boundary). Used to gather the normal's derivative.
     pub bond_wings: Vec<[u32; 2]>,
@@ -194,6 +197,7 @@ impl Model {
             + size_of_val(self.bond_neighbor.as_slice())
             + size_of_val(self.bond_rest.as_slice())
             + size_of_val(self.bond_weight.as_slice())
+            + size_of_val(self.bond_weight_back.as_slice())
             + size_of_val(self.bond_wings.as_slice())
             + size_of_val(self.fan_offsets.as_slice())
             + size_of_val(self.fan_pairs.as_slice())

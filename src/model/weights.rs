@@ -1,39 +1,36 @@
 //! Bond weights `ω_ij` (the influence function of Eq. 13–14) chosen so that the discrete
-//! membrane passes the patch test on irregular meshes.
+//! membrane passes the patch test on irregular meshes (issue #14 item 5).
 //!
-//! With `E = Σ_i V_i Ψ(F_i)` and `F_i = (Σ_j ω_ij (y_j − y_i) ξ_ijᵀ + …) K_i⁻¹`, an affine state
-//! (`F_i = F`, stress `P` everywhere) leaves the interior force
-//! `f_j = P Σ_k ω_jk (V_j K_j⁻¹ + V_k K_k⁻¹) ξ_jk` for symmetric weights. With `ω = 1` its
-//! first-moment part `Σ_k ξ_jk` is of the order of a whole bond wherever the 1-ring is not
-//! point-symmetric (any irregular mesh): the membrane comes out far too soft (a 48 % strain
-//! error on a jittered strip). We take the symmetric weights closest to 1 whose first moment
-//! vanishes in the tangent plane of every interior vertex,
+//! With `E = Σ_i V_i Ψ(F_i)` and `F_i = (Σ_j ω_ij (y_j − y_i) ξ_ijᵀ + …) K_i(ω)⁻¹`, an affine
+//! state (`F_i = F`, the stress `P` the same at every vertex) leaves the interior force
+//! `f_k = −P g_k` with
 //!
 //! ```text
-//! min Σ_e (ω_e − 1)²   s.t.   P_j Σ_k ω_jk m_jk = 0   for every interior vertex j,  m = ξ,
+//! g_k(ω) = P_k Σ_{b: k→i} (ω_ik C_i + ω_ki C_k) ξ_ki,    C_i = V_i K_i(ω)⁻¹
 //! ```
 //!
-//! whose solution is `ω_jk = 1 − (λ_j − λ_k)·m_jk` with the multipliers `λ` (tangent vectors,
-//! zero on the boundary) solving the Laplacian-like system `P_j Σ_k m_jk m_jkᵀ (λ_j − λ_k) =
-//! P_j Σ_k m_jk`, solved by block-Jacobi preconditioned conjugate gradients. On a
-//! point-symmetric grid the right-hand side is zero and every weight stays 1. This brings the
-//! jittered strip within 5 % of the analytic stretch; the remaining variation of `V_j K_j⁻¹`
-//! between neighbours still leaves an oscillating interior force at affine states (the full
-//! condition with `m_jk = (V_j K_j⁻¹ + V_k K_k⁻¹) ξ_jk` does not converge when alternated with
-//! `K(ω)`; see the ignored patch test in tests/analytic_uniaxial.rs).
+//! (`P_k` the projection onto k's tangent plane). With `ω = 1` it is of the order of a bond
+//! force wherever the 1-ring is not point-symmetric (any irregular mesh): its first-moment part
+//! made a jittered strip 48 % too soft, and zeroing only that part (the earlier weights) still
+//! left 0.77–1.44 bond forces, not falling under refinement. The weights are directed
+//! (`ω_ij` need not equal `ω_ji`; the gathers read the reverse bond's, `Model::bond_weight_back`)
+//! and moved from 1 until `g_k = 0` at every interior vertex: Gauss–Newton on the constraints in
+//! `θ = ln ω` (so every weight stays positive, steps damped to `|δθ| ≤ 1`), each step the
+//! minimum-norm correction `δθ = −Jᵀ (J Jᵀ)⁻¹ g` with the exact Jacobian (through `K⁻¹` too:
+//! alternating a linear solve with `K(ω)` does not converge). `J` is explicit, one sparse
+//! column per bond; `J Jᵀ` is factorised by a sparse Cholesky (faer: CG needed thousands of
+//! iterations, since `Σ_k g_k = 0` for any weights, which makes `J Jᵀ` Laplacian-like). It
+//! converges quadratically to rounding (`|g_k|` below 1e-13 of its terms) in 6–9 steps on our
+//! jittered grids. A mesh that is regular to [`REGULAR`] keeps unit weights. The paper's Jacobi
+//! block carries the weights through (`A_ij = h² (ω_ij B_i + ω_ji B_j)`, `solver::kernels`):
+//! with unit blocks the largest eigenvalue of `D⁻¹∂²E` on a 0.49-jittered grid was 3.2 > 2.
 
 use crate::math::{outer, Mat3, Real, Vec3};
+use faer::linalg::solvers::SolveCore;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{SparseColMat, Triplet};
+use faer::{Conj, Mat, Side};
 use rayon::prelude::*;
-
-/// Smallest weight kept (a weight clamped here leaves a small first moment).
-pub const MIN_BOND_WEIGHT: Real = 0.05;
-
-/// A vertex's first moment below this fraction of its bonds' summed length is rounding.
-const NOISE_MOMENT: Real = 1e-10;
-
-/// CG stops when `|r|²` has not fallen by [`STALL_FACTOR`] over this many iterations.
-const STALL_WINDOW: usize = 50;
-const STALL_FACTOR: Real = 0.98;
 
 /// The CSR bond structure the weights are computed on.
 pub struct BondGraph<'a> {
@@ -45,12 +42,10 @@ pub struct BondGraph<'a> {
     pub neighbor: &'a [u32],
     /// Rest normal per vertex (defines the tangent plane).
     pub normals: &'a [Vec3],
-    /// Whether the vertex's 1-ring is closed (its first moment is constrained).
+    /// Whether the vertex's 1-ring is closed (its `g_k` is constrained).
     pub interior: &'a [bool],
-    /// Per bond `j → k` the vector `m_jk` whose weighted sum must vanish at `j`; antisymmetric
-    /// (`m_kj = −m_jk`). The interior force of an affine state is `−P Σ_k ω_jk m_jk` for
-    /// `m_jk = (V_j K_j⁻¹ + V_k K_k⁻¹) ξ_jk`.
-    pub moments: &'a [Vec3],
+    /// Rest bond `ξ_ij = x_j − x_i` per bond.
+    pub rest: &'a [Vec3],
 }
 
 impl BondGraph<'_> {
@@ -59,150 +54,263 @@ impl BondGraph<'_> {
     }
 
     fn bond(&self, b: usize) -> (usize, Vec3) {
-        (self.neighbor[b] as usize, self.moments[b])
+        (self.neighbor[b] as usize, self.rest[b])
     }
 
     fn tangent(&self, i: usize, v: Vec3) -> Vec3 {
         let n = self.normals[i];
         v - n * n.dot(v)
     }
-
-    /// `(A λ)_j = P_j Σ_k ξ_jk ξ_jkᵀ (λ_j − λ_k)` on interior vertices, 0 elsewhere.
-    fn apply(&self, lambda: &[Vec3], out: &mut [Vec3]) {
-        out.par_iter_mut().enumerate().for_each(|(j, o)| {
-            *o = Vec3::ZERO;
-            if !self.interior[j] {
-                return;
-            }
-            let mut sum = Vec3::ZERO;
-            for b in self.bonds(j) {
-                let (k, xi) = self.bond(b);
-                sum += xi * xi.dot(lambda[j] - lambda[k]);
-            }
-            *o = self.tangent(j, sum);
-        });
-    }
 }
 
-fn dot(a: &[Vec3], b: &[Vec3]) -> Real {
-    // sequential: the result must not depend on the thread count
-    a.iter().zip(b).map(|(x, y)| x.dot(*y)).sum()
-}
+/// Relative size of `g_k` (to the sum of its terms' lengths) that counts as satisfied.
+const TOLERANCE: Real = 1e-13;
+/// A mesh whose worst `|g_k|` at unit weights is below this fraction of its terms keeps them
+/// (a 224 × 90 tube: 3.4e-6, from its curvature and end rows, far below a visible force). The
+/// rows next to a flat grid's boundary start at ~1e-2 and are corrected (weights 0.92–1.07 on
+/// the hanging cloth's grid), a jittered grid (0.3) starts at 0.5 (weights 0.09–9.1).
+const REGULAR: Real = 1e-4;
+/// Gauss–Newton steps at most.
+const MAX_STEPS: usize = 40;
 
-/// Symmetric bond weights with zero tangential first moment at interior vertices (module docs).
-/// Returned per CSR bond (`ω_ij` at bond `i → j` equals `ω_ji` at `j → i`).
-pub fn first_moment_weights(graph: &BondGraph) -> Vec<Real> {
+/// `V_i K_i⁻¹` (Eq. 13's tensor with the normal bond at half the in-plane trace, as
+/// `model::build::shape_tensor`) and `K_i⁻¹` at the weights `w`.
+fn tensors(graph: &BondGraph, volumes: &[Real], w: &[Real]) -> (Vec<Mat3>, Vec<Mat3>) {
     let n = graph.positions.len();
-    // a first moment at the rounding level of its bonds is a symmetric 1-ring (a regular
-    // grid, a tube): it stays zero, so that rounding noise is never "solved" for
-    let rhs: Vec<Vec3> = (0..n)
-        .map(|j| {
-            if !graph.interior[j] {
-                return Vec3::ZERO;
+    let kinv: Vec<Mat3> = (0..n)
+        .into_par_iter()
+        .map(|i| {
+            let mut k_in = Mat3::ZERO;
+            for b in graph.bonds(i) {
+                k_in += outer(graph.rest[b], graph.rest[b]) * w[b];
             }
-            let (sum, size) = graph
-                .bonds(j)
-                .map(|b| graph.bond(b).1)
-                .fold((Vec3::ZERO, 0.0), |(s, l), m| (s + m, l + m.length()));
-            let moment = graph.tangent(j, sum);
-            if moment.length() <= NOISE_MOMENT * size {
-                Vec3::ZERO
-            } else {
-                moment
-            }
+            let kappa = 0.5 * (k_in.x_axis.x + k_in.y_axis.y + k_in.z_axis.z);
+            let nrm = graph.normals[i];
+            (k_in + outer(nrm, nrm) * kappa).inverse()
         })
         .collect();
-    let mut lambda = vec![Vec3::ZERO; n];
-    if rhs.iter().any(|m| *m != Vec3::ZERO) {
-        solve(graph, &rhs, &mut lambda);
-    }
-    let mut weights = Vec::with_capacity(graph.neighbor.len());
-    for i in 0..n {
-        for b in graph.bonds(i) {
-            let (j, m) = graph.bond(b);
-            let w = 1.0 - (lambda[i] - lambda[j]).dot(m);
-            weights.push(if w.is_finite() {
-                w.max(MIN_BOND_WEIGHT)
-            } else {
-                1.0
-            });
-        }
-    }
-    weights
+    let c = kinv.iter().zip(volumes).map(|(k, &v)| *k * v).collect();
+    (c, kinv)
 }
 
-/// Block-Jacobi preconditioned CG for `A λ = rhs` in the tangent planes.
-fn solve(graph: &BondGraph, rhs: &[Vec3], lambda: &mut [Vec3]) {
-    let n = rhs.len();
-    // preconditioner: inverse of the diagonal block P Σ ξξᵀ P, regularised along the normal
-    let precond: Vec<Mat3> = (0..n)
-        .map(|j| {
-            if !graph.interior[j] {
-                return Mat3::ZERO;
+/// Per bond `k → i`, the index of its reverse `i → k` (the bond itself where there is none).
+pub fn reverse_bonds(graph: &BondGraph) -> Vec<usize> {
+    (0..graph.positions.len())
+        .flat_map(|k| {
+            graph.bonds(k).map(move |b| {
+                let i = graph.neighbor[b] as usize;
+                graph
+                    .bonds(i)
+                    .find(|&r| graph.neighbor[r] as usize == k)
+                    .unwrap_or(b)
+            })
+        })
+        .collect()
+}
+
+/// `g_k` and the size of its terms, per vertex (zero off the interior).
+fn residual(graph: &BondGraph, c: &[Mat3], w: &[Real], reverse: &[usize]) -> Vec<(Vec3, Real)> {
+    (0..graph.positions.len())
+        .into_par_iter()
+        .map(|k| {
+            if !graph.interior[k] {
+                return (Vec3::ZERO, 0.0);
             }
-            let mut k = Mat3::ZERO;
-            for b in graph.bonds(j) {
-                let xi = graph.tangent(j, graph.bond(b).1);
-                k += outer(xi, xi);
+            let (mut g, mut size) = (Vec3::ZERO, 0.0);
+            for b in graph.bonds(k) {
+                let (i, xi) = graph.bond(b);
+                let term = (c[i] * w[reverse[b]] + c[k] * w[b]) * xi;
+                g += term;
+                size += term.length();
             }
-            let nrm = graph.normals[j];
-            let trace = k.x_axis.x + k.y_axis.y + k.z_axis.z;
-            (k + outer(nrm, nrm) * trace.max(1e-300)).inverse()
+            (graph.tangent(k, g), size)
+        })
+        .collect()
+}
+
+/// Column `∂g/∂ω_d` of the bond `d: v → m`, entries merged per vertex: directly at v
+/// (`C_v ξ_d`) and m (`−C_v ξ_d`, its term `ω_vm C_v ξ_mv`), and through `K_v`:
+/// `δC_v = −C_v Q K_v⁻¹` (`Q = ξξᵀ + ½|ξ|² n_v n_vᵀ`) in `g_v` (`C_v s_v`, s the first moment)
+/// and in `g_m'` of every neighbour m' (`−ω_vm' C_v ξ_vm'`).
+fn column(
+    graph: &BondGraph,
+    (c, kinv, first): (&[Mat3], &[Mat3], &[Vec3]),
+    w: &[Real],
+    v: usize,
+    d: usize,
+) -> Vec<(u32, Vec3)> {
+    let (m, xi) = graph.bond(d);
+    let mut entries: Vec<(u32, Vec3)> = Vec::with_capacity(12);
+    let nrm = graph.normals[v];
+    let q = outer(xi, xi) + outer(nrm, nrm) * (0.5 * xi.length_squared());
+    let dc = -(c[v] * q * kinv[v]);
+    entries.push((v as u32, c[v] * xi + dc * first[v]));
+    entries.push((m as u32, -(c[v] * xi)));
+    for b in graph.bonds(v) {
+        let (m2, xi2) = graph.bond(b);
+        entries.push((m2 as u32, -(dc * xi2) * w[b]));
+    }
+    entries.retain(|(k, _)| graph.interior[*k as usize]);
+    for e in &mut entries {
+        e.1 = graph.tangent(e.0 as usize, e.1);
+    }
+    entries.sort_by_key(|e| e.0);
+    let mut merged: Vec<(u32, Vec3)> = Vec::with_capacity(entries.len());
+    for (k, d) in entries {
+        match merged.last_mut() {
+            Some(last) if last.0 == k => last.1 += d,
+            _ => merged.push((k, d)),
+        }
+    }
+    merged
+}
+
+/// The explicit Jacobian, column per edge.
+struct Jacobian {
+    columns: Vec<Vec<(u32, Vec3)>>,
+}
+
+impl Jacobian {
+    /// `t_e = (Jᵀ μ)_e`.
+    fn transpose_times(&self, mu: &[Vec3]) -> Vec<Real> {
+        self.columns
+            .par_iter()
+            .map(|col| col.iter().map(|(v, d)| d.dot(mu[*v as usize])).sum())
+            .collect()
+    }
+}
+
+/// `J Jᵀ` with `s_k n_k n_kᵀ` added on interior rows (`s_k` its diagonal block's trace: the
+/// tangent solution is unchanged, the normal direction no longer singular) and the identity
+/// on the others, as the upper triangle of a scalar `3N × 3N` matrix in column order.
+fn normal_matrix(graph: &BondGraph, jac: &Jacobian) -> Vec<Triplet<usize, usize, Real>> {
+    let n = graph.positions.len();
+    let mut blocks: std::collections::BTreeMap<(u32, u32), Mat3> = Default::default();
+    for col in &jac.columns {
+        for (k, a) in col {
+            for (l, b) in col.iter().filter(|(l, _)| l >= k) {
+                *blocks.entry((*k, *l)).or_insert(Mat3::ZERO) += outer(*a, *b);
+            }
+        }
+    }
+    for k in 0..n {
+        let entry = blocks.entry((k as u32, k as u32)).or_insert(Mat3::ZERO);
+        if graph.interior[k] {
+            let trace = entry.x_axis.x + entry.y_axis.y + entry.z_axis.z;
+            let nrm = graph.normals[k];
+            *entry += outer(nrm, nrm) * trace.max(Real::MIN_POSITIVE);
+        } else {
+            *entry = Mat3::IDENTITY;
+        }
+    }
+    let mut triplets = Vec::with_capacity(9 * blocks.len());
+    for (&(k, l), m) in &blocks {
+        for r in 0..3 {
+            for c in 0..3 {
+                let (row, col) = (3 * k as usize + r, 3 * l as usize + c);
+                if row <= col {
+                    triplets.push(Triplet::new(row, col, m.col(c)[r]));
+                }
+            }
+        }
+    }
+    triplets
+}
+
+/// Solves `J Jᵀ μ = g` (tangent `g`, zero off the interior) by a sparse Cholesky
+/// factorisation; `None` where the system is not positive definite.
+/// The symbolic factorisation is made on the first call and kept in `symbolic` (the pattern
+/// of `J` does not change between steps).
+fn solve(
+    graph: &BondGraph,
+    jac: &Jacobian,
+    g: &[Vec3],
+    symbolic: &mut Option<SymbolicLlt<usize>>,
+) -> Option<Vec<Vec3>> {
+    let dim = 3 * g.len();
+    let matrix = SparseColMat::try_new_from_triplets(dim, dim, &normal_matrix(graph, jac)).ok()?;
+    if symbolic.is_none() {
+        *symbolic = Some(SymbolicLlt::try_new(matrix.symbolic(), Side::Upper).ok()?);
+    }
+    let symbolic = symbolic.clone()?;
+    let llt = Llt::try_new_with_symbolic(symbolic, matrix.as_ref(), Side::Upper).ok()?;
+    let mut rhs = Mat::<Real>::from_fn(dim, 1, |r, _| g[r / 3][r % 3]);
+    llt.solve_in_place_with_conj(Conj::No, rhs.as_mut());
+    let mu: Vec<Vec3> = (0..g.len())
+        .map(|k| {
+            graph.tangent(
+                k,
+                Vec3::new(rhs[(3 * k, 0)], rhs[(3 * k + 1, 0)], rhs[(3 * k + 2, 0)]),
+            )
         })
         .collect();
-    let precondition = |r: &[Vec3], z: &mut [Vec3]| {
-        z.par_iter_mut()
-            .enumerate()
-            .for_each(|(j, zj)| *zj = graph.tangent(j, precond[j] * r[j]));
-    };
-    let mut r = rhs.to_vec();
-    let mut z = vec![Vec3::ZERO; n];
-    precondition(&r, &mut z);
-    let mut p = z.clone();
-    let mut ap = vec![Vec3::ZERO; n];
-    let mut rz = dot(&r, &z);
-    let target = 1e-24 * dot(rhs, rhs);
-    // the projected system need not be consistent (the tangent planes of a curved surface):
-    // its residual then stalls, and rounding makes CG diverge beyond that point; it stops
-    // there with the best iterate of its checkpoints
-    let mut best = (dot(&r, &r), lambda.to_vec());
-    for it in 1..=20 * n.max(50) {
-        graph.apply(&p, &mut ap);
-        let pap = dot(&p, &ap);
-        if pap <= 0.0 {
-            break;
-        }
-        let alpha = rz / pap;
-        lambda
-            .par_iter_mut()
-            .zip(&p)
-            .for_each(|(l, pi)| *l += *pi * alpha);
-        r.par_iter_mut()
-            .zip(&ap)
-            .for_each(|(ri, api)| *ri -= *api * alpha);
-        let rr = dot(&r, &r);
-        if rr <= target {
-            break;
-        }
-        if it % STALL_WINDOW == 0 {
-            let improved = rr < STALL_FACTOR * best.0;
-            if rr < best.0 {
-                best.0 = rr;
-                best.1.copy_from_slice(lambda);
-            }
-            if !improved {
-                lambda.copy_from_slice(&best.1);
-                break;
-            }
-        }
-        precondition(&r, &mut z);
-        let rz_next = dot(&r, &z);
-        let beta = rz_next / rz;
-        rz = rz_next;
-        p.par_iter_mut()
-            .zip(&z)
-            .for_each(|(pi, zi)| *pi = *zi + *pi * beta);
+    mu.iter().all(|m| m.is_finite()).then_some(mu)
+}
+
+/// The worst `|g_k|` relative to the sum of its terms' lengths.
+fn worst(res: &[(Vec3, Real)]) -> Real {
+    res.iter()
+        .filter(|(_, size)| *size > 0.0)
+        .map(|(g, size)| g.length() / size)
+        .fold(0.0, Real::max)
+}
+
+/// Directed weights per CSR bond, moved from 1 until `g_k = 0` at every interior vertex (module
+/// docs); 1 where that is already so, and the best iterate where no step improves it.
+pub fn patch_test_weights(graph: &BondGraph, volumes: &[Real]) -> Vec<Real> {
+    let mut w = vec![1.0; graph.rest.len()];
+    let reverse = reverse_bonds(graph);
+    let (c, _) = tensors(graph, volumes, &w);
+    let mut res = residual(graph, &c, &w, &reverse);
+    let mut error = worst(&res);
+    if error <= REGULAR {
+        return w;
     }
+    let n = graph.positions.len();
+    let mut symbolic = None;
+    let owner: Vec<usize> = (0..n)
+        .flat_map(|v| graph.bonds(v).map(move |_| v))
+        .collect();
+    for _ in 0..MAX_STEPS {
+        let (c, kinv) = tensors(graph, volumes, &w);
+        let first: Vec<Vec3> = (0..n)
+            .map(|v| graph.bonds(v).map(|b| graph.rest[b] * w[b]).sum())
+            .collect();
+        let jac = Jacobian {
+            columns: (0..w.len())
+                .into_par_iter()
+                .map(|d| {
+                    let mut col = column(graph, (&c, &kinv, &first), &w, owner[d], d);
+                    col.iter_mut().for_each(|e| e.1 *= w[d]);
+                    col
+                })
+                .collect(),
+        };
+        let g: Vec<Vec3> = res.iter().map(|(g, _)| *g).collect();
+        let Some(mu) = solve(graph, &jac, &g, &mut symbolic) else {
+            break;
+        };
+        let step = jac.transpose_times(&mu);
+        // in θ = ln ω (weights stay positive), damped to |δθ| ≤ 1
+        let largest = step.iter().fold(0.0, |a: Real, d| a.max(d.abs()));
+        let scale = (1.0 / largest).min(1.0);
+        let trial: Vec<Real> = w
+            .iter()
+            .zip(&step)
+            .map(|(&wb, &d)| wb * (-d * scale).exp())
+            .collect();
+        let (c, _) = tensors(graph, volumes, &trial);
+        let trial_res = residual(graph, &c, &trial, &reverse);
+        let trial_error = worst(&trial_res);
+        if trial_error.partial_cmp(&error) != Some(std::cmp::Ordering::Less) {
+            break;
+        }
+        (w, res, error) = (trial, trial_res, trial_error);
+        if error <= TOLERANCE {
+            break;
+        }
+    }
+    w
 }
 
 #[cfg(test)]
@@ -228,44 +336,65 @@ mod tests {
         assert!(clock.elapsed().as_secs_f64() < 20.0);
     }
 
-    #[test]
-    fn an_irregular_sheet_gets_weights_with_a_vanishing_tangential_first_moment() {
-        let m = model(&generators::jittered_grid(1.0, 0.5, 41, 21, 0.1, 5));
-        let (mut worst, mut before): (Real, Real) = (0.0, 0.0);
-        let mut checked = 0;
-        let lo = m
-            .rest_positions
-            .iter()
-            .fold(Vec3::INFINITY, |a, &p| a.min(p));
-        let hi = m
-            .rest_positions
-            .iter()
-            .fold(Vec3::NEG_INFINITY, |a, &p| a.max(p));
-        for i in 0..m.vertex_count() {
-            let bonds = m.bonds(i);
-            let rest =
-                |b: usize| m.rest_positions[m.bond_neighbor[b] as usize] - m.rest_positions[i];
-            // interior vertices of the flat sheet: none of the border's (spacing 0.025)
-            let p = m.rest_positions[i];
-            let border = (p - lo).min(hi - p);
-            // (a weight clamped at MIN_BOND_WEIGHT leaves a moment)
-            if border.x.min(border.z) < 0.01
-                || bonds.clone().any(|b| m.bond_weight[b] <= MIN_BOND_WEIGHT)
-            {
-                continue;
-            }
-            checked += 1;
-            let size: Real = bonds.clone().map(|b| rest(b).length()).sum();
-            let weighted: Vec3 = bonds.clone().map(|b| rest(b) * m.bond_weight[b]).sum();
-            let plain: Vec3 = bonds.map(rest).sum();
-            worst = worst.max(weighted.length() / size);
-            before = before.max(plain.length() / size);
+    /// `g_k` of the built model, recomputed from its arrays (not from this module's code):
+    /// `Σ_j (ω_jk V_j K_j⁻¹ + ω_kj V_k K_k⁻¹) ξ_kj` in k's tangent plane, relative to its terms.
+    fn patch_residual(m: &Model, k: usize) -> Real {
+        let (mut g, mut size) = (Vec3::ZERO, 0.0);
+        for b in m.bonds(k) {
+            let j = m.bond_neighbor[b] as usize;
+            let c = |v: usize| m.inverse_shape_tensor[v] * m.volumes[v];
+            let term = (c(j) * m.bond_weight_back[b] + c(k) * m.bond_weight[b]) * m.bond_rest[b];
+            g += term;
+            size += term.length();
         }
-        assert!(before > 0.05, "the jittered sheet is irregular: {before}");
-        assert!(checked > 500, "{checked} vertices checked");
-        assert!(
-            worst < 1e-6,
-            "first moment left: {worst:.3e} of {before:.3e}"
-        );
+        let n = m.rest_normals[k];
+        (g - n * n.dot(g)).length() / size
+    }
+
+    #[test]
+    fn an_irregular_sheet_gets_positive_weights_that_leave_no_interior_force_at_an_affine_state() {
+        let m = model(&generators::jittered_grid(1.0, 0.5, 41, 21, 0.3, 5));
+        let interior: Vec<usize> = (0..m.vertex_count())
+            .filter(|&k| {
+                m.bond_wings[m.bonds(k)]
+                    .iter()
+                    .all(|w| w[0] != crate::model::NO_VERTEX && w[1] != crate::model::NO_VERTEX)
+            })
+            .collect();
+        assert!(interior.len() > 600, "{} interior vertices", interior.len());
+        let worst = interior
+            .iter()
+            .map(|&k| patch_residual(&m, k))
+            .fold(0.0, Real::max);
+        assert!(worst < 1e-12, "interior g_k left: {worst:.3e} of its terms");
+        // with unit weights the same sheet is far from it
+        let unit = (0..m.vertex_count())
+            .filter(|k| interior.contains(k))
+            .map(|k| {
+                let (mut g, mut size) = (Vec3::ZERO, 0.0);
+                for b in m.bonds(k) {
+                    let j = m.bond_neighbor[b] as usize;
+                    let c = |v: usize| m.inverse_shape_tensor[v] * m.volumes[v];
+                    let term = (c(j) + c(k)) * m.bond_rest[b];
+                    g += term;
+                    size += term.length();
+                }
+                let n = m.rest_normals[k];
+                (g - n * n.dot(g)).length() / size
+            })
+            .fold(0.0, Real::max);
+        assert!(unit > 0.05, "the jittered sheet is irregular: {unit:.3e}");
+        assert!(m.bond_weight.iter().all(|&w| w > 0.0 && w.is_finite()));
+        // directed: the gathers' copy is the reverse bond's weight
+        for k in 0..m.vertex_count() {
+            for b in m.bonds(k) {
+                let j = m.bond_neighbor[b] as usize;
+                let back = m
+                    .bonds(j)
+                    .find(|&r| m.bond_neighbor[r] as usize == k)
+                    .unwrap();
+                assert_eq!(m.bond_weight_back[b], m.bond_weight[back]);
+            }
+        }
     }
 }

@@ -439,7 +439,7 @@ fn stencil_blocks(
             for row in rows {
                 let b = model.bond_neighbor[bonds.start + row - 1] as usize;
                 let back = reverse_bond[bonds.start + row - 1] as usize;
-                let (rest, w) = (model.bond_rest[back], model.bond_weight[back]);
+                let (rest, w) = (model.bond_rest[back], model.bond_weight_back[back]);
                 // v_b − v_i of the unit move
                 let dv = match column {
                     0 => -e,

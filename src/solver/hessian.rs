@@ -345,7 +345,7 @@ pub fn product_gather(
     let bonds = model.bonds(j);
     for ((&i, &w), &wings) in model.bond_neighbor[bonds.clone()]
         .iter()
-        .zip(&model.bond_weight[bonds.clone()])
+        .zip(&model.bond_weight_back[bonds.clone()])
         .zip(&model.bond_wings[bonds])
     {
         let i = i as usize;

@@ -64,7 +64,7 @@ pub struct VertexTerms {
     /// What the gather reads.
     pub neighbor: NeighborTerms,
     /// Symmetric block `B_i = c_i U diag(max(P̂⁺/λ, ∂P̂/∂λ)) Uᵀ + 2 F⁻ᵀ W̄ F⁻¹`: the bond block
-    /// of Eq. 43 is `A_ij = h² (B_i + B_j)`.
+    /// of Eq. 43 is `A_ij = h² (ω_ij B_i + ω_ji B_j)`.
     pub block: Sym3,
     /// `G_i = ∂W_i/∂M_i`.
     pub stress: Mat3,
@@ -275,7 +275,7 @@ pub fn residual_weight(rest_normal: Vec3, beta: Real, gamma: Real) -> Mat3 {
     Mat3::from_diagonal(Vec3::splat(gamma)) + outer(rest_normal, rest_normal) * (beta - gamma)
 }
 
-/// Pass B: `∂E/∂y_j` gathered over j's 1-ring, and the diagonal block `Σ_i (B_i + B_j)`.
+/// Pass B: `∂E/∂y_j` gathered over j's 1-ring, and the diagonal block `Σ_i (ω_ij B_i + ω_ji B_j)`.
 pub fn gradient_and_diagonal(
     model: &Model,
     terms: &[VertexTerms],
@@ -310,11 +310,15 @@ fn gather_gradient<'a>(
 ) -> (Vec3, Sym3) {
     let gradient = gather_bonds(model, y, y, j, &neighbor);
     let bonds = model.bonds(j);
-    let valence = bonds.len() as Real;
-    // a loop of its own: fewer live accumulators in the bond loop
-    let mut diagonal = block(j) * valence;
-    for &i in &model.bond_neighbor[bonds] {
-        diagonal += block(i as usize);
+    // Eq. 43 with the influence function carried through: A_ij = h² (ω_ij B_i + ω_ji B_j)
+    // (a loop of its own: fewer live accumulators in the bond loop)
+    let weights = &model.bond_weight[bonds.clone()];
+    let mut diagonal = block(j) * weights.iter().sum::<Real>();
+    for (&i, &w) in model.bond_neighbor[bonds.clone()]
+        .iter()
+        .zip(&model.bond_weight_back[bonds])
+    {
+        diagonal += block(i as usize) * w;
     }
     (gradient, diagonal)
 }
@@ -335,7 +339,7 @@ pub(crate) fn gather_bonds<'a>(
     let neighbors = &model.bond_neighbor[bonds.clone()];
     let rest_bonds = &model.bond_rest[bonds.clone()];
     let wings = &model.bond_wings[bonds.clone()];
-    let weights = &model.bond_weight[bonds];
+    let weights = &model.bond_weight_back[bonds];
     let mut gradient = neighbor(j).self_gradient;
     for (((&i, &xi_ji), &[plus, minus]), &w) in
         neighbors.iter().zip(rest_bonds).zip(wings).zip(weights)
@@ -348,8 +352,8 @@ pub(crate) fn gather_bonds<'a>(
     gradient
 }
 
-/// `∂W_i/∂y_j` through `M_i` and through the residual `r̃_ij` (module docs; `ω_ij = ω_ji`),
-/// from i's gathered terms, the bond j → i's rest vector and weight, and `dx = x_j − x_i`.
+/// `∂W_i/∂y_j` through `M_i` and through the residual `r̃_ij` (module docs), from i's gathered
+/// terms, the bond j → i's rest vector and the weight `ω_ij` of its reverse, and `dx = x_j − x_i`.
 #[inline(always)]
 pub(crate) fn through_bond(t: &NeighborTerms, xi_ji: Vec3, w: Real, dx: Vec3) -> Vec3 {
     (t.bond_matrix * xi_ji + t.residual_block * dx) * w
@@ -373,7 +377,7 @@ pub(crate) fn wing_difference_of(
     pick(plus) - pick(minus)
 }
 
-/// `(H Δ)_j = m_j Δ_j + h² Σ_i (B_i + B_j)(Δ_j − Δ_i)`: the linearised system of Eq. 24 applied
+/// `(H Δ)_j = m_j Δ_j + h² Σ_i (ω_ij B_i + ω_ji B_j)(Δ_j − Δ_i)`: the linearised system of Eq. 24 applied
 /// to a displacement, for extra Jacobi sweeps and the step length.
 pub fn system_product(
     model: &Model,
@@ -410,16 +414,19 @@ fn system_product_with(
 ) -> Vec3 {
     let dj = delta[j];
     let bonds = model.bonds(j);
-    let valence = bonds.len() as Real;
-    // Σ (B_i + B_j)(Δ_j − Δ_i) = Σ B_i (Δ_j − Δ_i) + B_j (n Δ_j − Σ Δ_i)
+    // Σ (ω_ij B_i + ω_ji B_j)(Δ_j − Δ_i) = Σ ω_ij B_i (Δ_j − Δ_i) + B_j Σ ω_ji (Δ_j − Δ_i)
     let mut sum = Vec3::ZERO;
-    let mut delta_sum = Vec3::ZERO;
-    for &i in &model.bond_neighbor[bonds] {
+    let mut own = Vec3::ZERO;
+    for ((&i, &w_back), &w) in model.bond_neighbor[bonds.clone()]
+        .iter()
+        .zip(&model.bond_weight_back[bonds.clone()])
+        .zip(&model.bond_weight[bonds])
+    {
         let i = i as usize;
-        let di = delta[i];
-        sum += block(i) * (dj - di);
-        delta_sum += di;
+        let d = dj - delta[i];
+        sum += block(i) * (d * w_back);
+        own += d * w;
     }
-    sum += block(j) * (dj * valence - delta_sum);
+    sum += block(j) * own;
     dj * inertia[j] + sum * h2
 }

@@ -1202,7 +1202,7 @@ fn local_step_on(
     }
 }
 
-/// Pass B's `r_j = m_j (ỹ_j − y_j) − h² ∂E/∂y_j` and the block `D_j = m_j I + h² Σ_i (B_i + B_j)`
+/// Pass B's `r_j = m_j (ỹ_j − y_j) − h² ∂E/∂y_j` and the block `D_j = m_j I + h² Σ_i (ω_ij B_i + ω_ji B_j)`
 /// (Eq. 24–25, 43) from pass A's terms, with `m_j` the step's inertia weight ([`attachment`]).
 #[inline]
 #[allow(clippy::too_many_arguments)]
@@ -1289,7 +1289,7 @@ pub fn elastic_gradient(model: &Model, y: &[Vec3]) -> Vec<Vec3> {
         .collect()
 }
 
-/// [`elastic_gradient`] with each vertex's diagonal block `Σ_i (B_i + B_j)` (the Newton
+/// [`elastic_gradient`] with each vertex's diagonal block `Σ_i (ω_ij B_i + ω_ji B_j)` (the Newton
 /// reference's preconditioner).
 pub(crate) fn elastic_gradient_and_blocks(model: &Model, y: &[Vec3]) -> Vec<(Vec3, Mat3)> {
     let terms = vertex_terms_at(model, y);
