@@ -181,36 +181,38 @@ fn newton_pass_a(
 
 /// `G(y) = Σ ½ m ‖y − ỹ‖² + h² Σ (W_i + E_i)` from per-vertex energies and obstacle barriers,
 /// summed per fixed chunk and then in chunk order (the same bits on any thread count).
-fn potential(
+/// `G(y₁) − G(y₀)` without the self-contact terms, summed per vertex (inertia through
+/// `½ m (y₁ − y₀)·(y₁ + y₀ − 2ỹ)`), and the sum of the per-vertex terms' magnitudes (the scale of
+/// its rounding); in fixed chunks, the same bits on any thread count.
+fn potential_change(
     model: &Model,
-    inertia: &[Real],
-    predicted: &[Vec3],
-    y: &[Vec3],
-    energy: &[Real],
-    obstacle: &[ObstacleTerm],
-    h2: Real,
-) -> Real {
-    let partial: Vec<Real> = energy
-        .par_chunks(CHUNK)
-        .zip(obstacle.par_chunks(CHUNK))
-        .enumerate()
-        .map(|(c, (es, os))| {
-            es.iter()
-                .zip(os)
-                .enumerate()
-                .map(|(k, (e, o))| {
-                    let i = c * CHUNK + k;
-                    let inertia = if model.kinematic[i] {
-                        0.0
-                    } else {
-                        0.5 * inertia[i] * (y[i] - predicted[i]).length_squared()
-                    };
-                    inertia + h2 * (e + o.energy)
-                })
-                .sum::<Real>()
+    (inertia, predicted, h2): (&[Real], &[Vec3], Real),
+    (y0, e0, o0): (&[Vec3], &[Real], &[ObstacleTerm]),
+    (y1, e1, o1): (&[Vec3], &[Real], &[ObstacleTerm]),
+) -> (Real, Real) {
+    let partial: Vec<(Real, Real)> = (0..y0.len().div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let (mut sum, mut size) = (0.0, 0.0);
+            for i in c * CHUNK..((c + 1) * CHUNK).min(y0.len()) {
+                let inertial = if model.kinematic[i] {
+                    0.0
+                } else {
+                    0.5 * inertia[i] * (y1[i] - y0[i]).dot(y1[i] + y0[i] - predicted[i] * 2.0)
+                };
+                let elastic = h2 * (e1[i] - e0[i]);
+                let obstacle = h2 * (o1[i].energy - o0[i].energy);
+                sum += inertial + elastic + obstacle;
+                size += inertial.abs()
+                    + h2 * (e1[i].abs() + e0[i].abs())
+                    + h2 * (o1[i].energy.abs() + o0[i].energy.abs());
+            }
+            (sum, size)
         })
         .collect();
-    partial.iter().sum()
+    partial
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (c, d)| (a + c, b + d))
 }
 
 impl Solver {
@@ -339,13 +341,14 @@ impl Solver {
         if preconditioner == Preconditioner::Multigrid && !s.multigrid_active {
             self.set_up_multigrid(s, model, h2);
         }
-        let r_norm = dot(&s.gradient, &s.gradient).sqrt();
         // CG to the forcing term, no tighter than the tolerance needs (near it, a third of the
-        // way there); a system that is not positive definite (the twist modes' negative
+        // way there), in the force residual's own measure — the largest per-vertex residual
+        // relative to its weight — since a 2-norm target let CG stop with the worst vertex
+        // unresolved and Newton stall on it (three layers on the ball at ci); a system that is not positive definite (the twist modes' negative
         // stiffness outweighing the mass) is solved again with ℍ projected, for the rest of
         // the step
         let eta = (0.3 * self.params.force_tolerance / worst).clamp(FORCING, 0.5);
-        while !self.conjugate_gradient(s, model, h2, eta * r_norm) && !s.projected {
+        while !self.conjugate_gradient(s, model, h2, eta * worst) && !s.projected {
             s.projected = true;
             project(&mut s.hessian);
             if s.multigrid_active {
@@ -355,26 +358,15 @@ impl Solver {
         if s.x.iter().all(|d| *d == Vec3::ZERO) {
             s.x.copy_from_slice(&s.z); // no CG step taken: the preconditioned residual
         }
-        // Armijo backtracking from the largest step that keeps the barrier gaps
+        // Armijo backtracking from the largest step that keeps the barrier gaps, on the change
+        // of G summed per vertex (G itself cancels to ~1e-11 near rest, more than a converging
+        // step changes it)
         let (predicted, inertia) = (&self.predicted, &self.inertia);
-        let g0 = potential(
-            model,
-            inertia,
-            predicted,
-            &self.iterate,
-            &s.energy,
-            &s.obstacle,
-            h2,
-        ) + s.contact.energy
-            + friction_energy;
+        let g0_contact = s.contact.energy + friction_energy;
         let slope = dot(&s.gradient, &s.x); // −∇G·x > 0
         if slope.is_nan() || slope <= 0.0 {
             return 0.0;
         }
-        // near the solution the decrease the step promises is below the rounding of G (whose
-        // energy terms cancel near rest: ~1e-11 of G seen): the energy cannot judge the step,
-        // so the full step is taken
-        let blind = slope <= 1e-9 * g0.abs();
         let mut t = obstacle_barrier::step_bound(model, &frames, &self.iterate, &s.x);
         for _ in 0..MAX_BACKTRACKS {
             s.trial
@@ -401,17 +393,19 @@ impl Solver {
                 &mut s.trial_hessian,
                 &mut s.trial_energy,
             );
-            let g = potential(
+            let (change, size) = potential_change(
                 model,
-                inertia,
-                predicted,
-                &s.trial,
-                &s.trial_energy,
-                &s.trial_obstacle,
-                h2,
-            ) + contact_energy
-                + s.friction.energy(&s.trial, &state.positions, h);
-            if blind || g <= g0 - ARMIJO * t * slope {
+                (inertia, predicted, h2),
+                (&self.iterate, &s.energy, &s.obstacle),
+                (&s.trial, &s.trial_energy, &s.trial_obstacle),
+            );
+            let contact = contact_energy + s.friction.energy(&s.trial, &state.positions, h);
+            let change = change + (contact - g0_contact);
+            // below the rounding of the summed change the energy cannot judge the step: it is
+            // taken where it does not raise G beyond that rounding
+            let rounding = 1e-12 * (size + contact.abs() + g0_contact.abs());
+            let blind = ARMIJO * t * slope <= rounding;
+            if change <= -ARMIJO * t * slope || (blind && change <= rounding) {
                 if let Some(contact) = self.self_contact.as_mut() {
                     contact.newton_accept(&s.trial);
                 }
@@ -435,7 +429,8 @@ impl Solver {
         0.0
     }
 
-    /// Preconditioned CG on `(M + h² H) x = r` from `x = 0` until `‖r − A x‖ ≤ target`;
+    /// Preconditioned CG on `(M + h² H) x = r` from `x = 0` until the largest relative residual of
+    /// `r − A x` is within `target`;
     /// false where it met a direction of non-positive curvature or a preconditioner that is
     /// not positive (`x` then holds the iterate reached, a descent direction).
     fn conjugate_gradient(
@@ -484,7 +479,7 @@ impl Solver {
                     *x += *p * a;
                     *r -= *hp * a;
                 });
-            if dot(&s.cg_residual, &s.cg_residual).sqrt() <= target {
+            if largest_relative(model, &s.cg_residual, h2) <= target {
                 return true;
             }
             apply_preconditioner(s);
@@ -589,6 +584,17 @@ pub(super) fn add_obstacle_forces(
 /// ℍ⁺ projected to PSD at every vertex ([`VertexHessian::project`]).
 fn project(hessian: &mut [VertexHessian]) {
     hessian.par_iter_mut().for_each(VertexHessian::project);
+}
+
+/// The largest per-vertex residual relative to the vertex's weight (the force residual's
+/// measure of [`super::residual`], without obstacle allowances): a maximum, the same on any
+/// thread count.
+fn largest_relative(model: &Model, r: &[Vec3], h2: Real) -> Real {
+    let free = Default::default();
+    r.par_iter()
+        .enumerate()
+        .map(|(j, r)| relative_residual(model, &free, *r, h2, j))
+        .reduce(|| 0.0, max_or_nan)
 }
 
 /// `z = B r`: one multigrid cycle, or `D⁻¹ r`.
