@@ -263,10 +263,11 @@ impl ModelBuilder {
             rest: &bond_rest,
         };
         let bond_weight = weights::patch_test_weights(&graph, &volumes);
-        let bond_weight_back: Vec<Real> = weights::reverse_bonds(&graph)
-            .into_iter()
-            .map(|r| bond_weight[r])
-            .collect();
+        let bond_weight_back: Vec<Real> =
+            super::reverse_bonds(&adjacency.bond_offsets, &adjacency.bond_neighbor)
+                .into_iter()
+                .map(|r| bond_weight[r as usize])
+                .collect();
         // second pass: shape tensors (Eq. 13) with the weights, and the per-vertex constants
         let mut inverse_shape_tensor = vec![Mat3::IDENTITY; n];
         let mut normal_weight = vec![0.0; n];
@@ -377,7 +378,7 @@ impl ModelBuilder {
 /// `K_i⁻¹` (Eq. 13) with bond weights and the normal bond weighted by the mean in-plane
 /// eigenvalue `κ̄` (so that `K ≈ κ̄ I`, Eq. 22); returns `(K⁻¹, κ̄)`. A singular `K` (degenerate
 /// 1-ring) gives a non-finite inverse, which the caller reports.
-fn shape_tensor(
+pub(super) fn shape_tensor(
     bond_rest: &[Vec3],
     bond_weight: &[Real],
     range: std::ops::Range<usize>,

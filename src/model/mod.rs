@@ -26,6 +26,20 @@ use crate::math::{Mat3, Real, Vec3};
 /// "No vertex" marker in [`Model::bond_wings`].
 pub const NO_VERTEX: u32 = u32::MAX;
 
+/// Per bond `i → j` of the CSR `(offsets, neighbor)`, the index of its reverse `j → i` (the bond
+/// itself where there is none; the 1-rings of a manifold mesh always have it).
+pub fn reverse_bonds(offsets: &[u32], neighbor: &[u32]) -> Vec<u32> {
+    let bonds = |i: usize| offsets[i] as usize..offsets[i + 1] as usize;
+    (0..offsets.len() - 1)
+        .flat_map(|i| {
+            bonds(i).map(move |b| {
+                let j = neighbor[b] as usize;
+                bonds(j).find(|&r| neighbor[r] as usize == i).unwrap_or(b) as u32
+            })
+        })
+        .collect()
+}
+
 /// Per-membrane constants (one entry per membrane added to the builder).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct MembraneConstants {

@@ -25,6 +25,7 @@
 //! block carries the weights through (`A_ij = h² (ω_ij B_i + ω_ji B_j)`, `solver::kernels`):
 //! with unit blocks the largest eigenvalue of `D⁻¹∂²E` on a 0.49-jittered grid was 3.2 > 2.
 
+use super::build::shape_tensor;
 use crate::math::{outer, Mat3, Real, Vec3};
 use faer::linalg::solvers::SolveCore;
 use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
@@ -73,43 +74,18 @@ const REGULAR: Real = 1e-4;
 /// Gauss–Newton steps at most.
 const MAX_STEPS: usize = 40;
 
-/// `V_i K_i⁻¹` (Eq. 13's tensor with the normal bond at half the in-plane trace, as
-/// `model::build::shape_tensor`) and `K_i⁻¹` at the weights `w`.
+/// `V_i K_i⁻¹` and `K_i⁻¹` (Eq. 13, [`super::build::shape_tensor`]) at the weights `w`.
 fn tensors(graph: &BondGraph, volumes: &[Real], w: &[Real]) -> (Vec<Mat3>, Vec<Mat3>) {
-    let n = graph.positions.len();
-    let kinv: Vec<Mat3> = (0..n)
+    let kinv: Vec<Mat3> = (0..graph.positions.len())
         .into_par_iter()
-        .map(|i| {
-            let mut k_in = Mat3::ZERO;
-            for b in graph.bonds(i) {
-                k_in += outer(graph.rest[b], graph.rest[b]) * w[b];
-            }
-            let kappa = 0.5 * (k_in.x_axis.x + k_in.y_axis.y + k_in.z_axis.z);
-            let nrm = graph.normals[i];
-            (k_in + outer(nrm, nrm) * kappa).inverse()
-        })
+        .map(|i| shape_tensor(graph.rest, w, graph.bonds(i), graph.normals[i]).0)
         .collect();
     let c = kinv.iter().zip(volumes).map(|(k, &v)| *k * v).collect();
     (c, kinv)
 }
 
-/// Per bond `k → i`, the index of its reverse `i → k` (the bond itself where there is none).
-pub fn reverse_bonds(graph: &BondGraph) -> Vec<usize> {
-    (0..graph.positions.len())
-        .flat_map(|k| {
-            graph.bonds(k).map(move |b| {
-                let i = graph.neighbor[b] as usize;
-                graph
-                    .bonds(i)
-                    .find(|&r| graph.neighbor[r] as usize == k)
-                    .unwrap_or(b)
-            })
-        })
-        .collect()
-}
-
 /// `g_k` and the size of its terms, per vertex (zero off the interior).
-fn residual(graph: &BondGraph, c: &[Mat3], w: &[Real], reverse: &[usize]) -> Vec<(Vec3, Real)> {
+fn residual(graph: &BondGraph, c: &[Mat3], w: &[Real], reverse: &[u32]) -> Vec<(Vec3, Real)> {
     (0..graph.positions.len())
         .into_par_iter()
         .map(|k| {
@@ -119,7 +95,7 @@ fn residual(graph: &BondGraph, c: &[Mat3], w: &[Real], reverse: &[usize]) -> Vec
             let (mut g, mut size) = (Vec3::ZERO, 0.0);
             for b in graph.bonds(k) {
                 let (i, xi) = graph.bond(b);
-                let term = (c[i] * w[reverse[b]] + c[k] * w[b]) * xi;
+                let term = (c[i] * w[reverse[b] as usize] + c[k] * w[b]) * xi;
                 g += term;
                 size += term.length();
             }
@@ -259,8 +235,9 @@ fn worst(res: &[(Vec3, Real)]) -> Real {
 /// docs); 1 where that is already so, and the best iterate where no step improves it.
 pub fn patch_test_weights(graph: &BondGraph, volumes: &[Real]) -> Vec<Real> {
     let mut w = vec![1.0; graph.rest.len()];
-    let reverse = reverse_bonds(graph);
-    let (c, _) = tensors(graph, volumes, &w);
+    let reverse = super::reverse_bonds(graph.offsets, graph.neighbor);
+    // the tensors at the current weights, kept from the accepted trial
+    let (mut c, mut kinv) = tensors(graph, volumes, &w);
     let mut res = residual(graph, &c, &w, &reverse);
     let mut error = worst(&res);
     if error <= REGULAR {
@@ -272,7 +249,6 @@ pub fn patch_test_weights(graph: &BondGraph, volumes: &[Real]) -> Vec<Real> {
         .flat_map(|v| graph.bonds(v).map(move |_| v))
         .collect();
     for _ in 0..MAX_STEPS {
-        let (c, kinv) = tensors(graph, volumes, &w);
         let first: Vec<Vec3> = (0..n)
             .map(|v| graph.bonds(v).map(|b| graph.rest[b] * w[b]).sum())
             .collect();
@@ -299,13 +275,14 @@ pub fn patch_test_weights(graph: &BondGraph, volumes: &[Real]) -> Vec<Real> {
             .zip(&step)
             .map(|(&wb, &d)| wb * (-d * scale).exp())
             .collect();
-        let (c, _) = tensors(graph, volumes, &trial);
-        let trial_res = residual(graph, &c, &trial, &reverse);
+        let (trial_c, trial_kinv) = tensors(graph, volumes, &trial);
+        let trial_res = residual(graph, &trial_c, &trial, &reverse);
         let trial_error = worst(&trial_res);
         if trial_error.partial_cmp(&error) != Some(std::cmp::Ordering::Less) {
             break;
         }
         (w, res, error) = (trial, trial_res, trial_error);
+        (c, kinv) = (trial_c, trial_kinv);
         if error <= TOLERANCE {
             break;
         }

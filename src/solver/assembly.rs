@@ -154,7 +154,7 @@ impl Assembly {
         let stencil = |i: usize| {
             std::iter::once(i as u32).chain(model.bond_neighbor[model.bonds(i)].iter().copied())
         };
-        let reverse_bond = reverse_bonds(model);
+        let reverse_bond = crate::model::reverse_bonds(&model.bond_offsets, &model.bond_neighbor);
         let rows: Vec<Vec<u32>> = (0..n)
             .into_par_iter()
             .map(|r| {
@@ -286,7 +286,7 @@ impl HessianDiagonal {
             .map(|i| model.bond_offsets[i] as usize + i)
             .collect();
         HessianDiagonal {
-            reverse_bond: reverse_bonds(model),
+            reverse_bond: crate::model::reverse_bonds(&model.bond_offsets, &model.bond_neighbor),
             local: vec![Mat3::ZERO; offsets[n]],
             offsets,
         }
@@ -331,21 +331,6 @@ impl HessianDiagonal {
             *d = Vec3::splat(inertia[r]) + diagonal * h2;
         });
     }
-}
-
-/// For each bond i → j of `model`, the index of the bond j → i.
-fn reverse_bonds(model: &Model) -> Vec<u32> {
-    let mut reverse_bond = vec![0u32; model.bond_neighbor.len()];
-    for i in 0..model.vertex_count() {
-        for k in model.bonds(i) {
-            let j = model.bond_neighbor[k] as usize;
-            let back = model
-                .bonds(j)
-                .find(|&b| model.bond_neighbor[b] as usize == i);
-            reverse_bond[k] = back.expect("bonds are symmetric") as u32;
-        }
-    }
-    reverse_bond
 }
 
 /// The blocks `∂(∇W_i)_b/∂y_a` for a, b in vertex i's stencil (row b, column a): the

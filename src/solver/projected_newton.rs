@@ -179,11 +179,11 @@ fn newton_pass_a(
         });
 }
 
-/// `G(y) = Σ ½ m ‖y − ỹ‖² + h² Σ (W_i + E_i)` from per-vertex energies and obstacle barriers,
-/// summed per fixed chunk and then in chunk order (the same bits on any thread count).
-/// `G(y₁) − G(y₀)` without the self-contact terms, summed per vertex (inertia through
-/// `½ m (y₁ − y₀)·(y₁ + y₀ − 2ỹ)`), and the sum of the per-vertex terms' magnitudes (the scale of
-/// its rounding); in fixed chunks, the same bits on any thread count.
+/// `G(y₁) − G(y₀)` of `G(y) = Σ ½ m ‖y − ỹ‖² + h² Σ (W_i + E_i)` (per-vertex energies and
+/// obstacle barriers; the self-contact terms are the caller's), summed per vertex — the inertia
+/// as `½ m (y₁ − y₀)·(y₁ + y₀ − 2ỹ)` — and the sum of the per-vertex terms' magnitudes (the
+/// scale of its rounding); per fixed chunk, then in chunk order (the same bits on any thread
+/// count).
 fn potential_change(
     model: &Model,
     (inertia, predicted, h2): (&[Real], &[Vec3], Real),
@@ -344,9 +344,9 @@ impl Solver {
         // CG to the forcing term, no tighter than the tolerance needs (near it, a third of the
         // way there), in the force residual's own measure — the largest per-vertex residual
         // relative to its weight — since a 2-norm target let CG stop with the worst vertex
-        // unresolved and Newton stall on it (three layers on the ball at ci); a system that is not positive definite (the twist modes' negative
-        // stiffness outweighing the mass) is solved again with ℍ projected, for the rest of
-        // the step
+        // unresolved and Newton stall on it (three layers on the ball at ci); a system that is
+        // not positive definite (the twist modes' negative stiffness outweighing the mass) is
+        // solved again with ℍ projected, for the rest of the step
         let eta = (0.3 * self.params.force_tolerance / worst).clamp(FORCING, 0.5);
         while !self.conjugate_gradient(s, model, h2, eta * worst) && !s.projected {
             s.projected = true;
