@@ -6,7 +6,13 @@
 //!   matrix-free by two gathers per CG iteration; the preconditioner (`solver.preconditioner`)
 //!   is the paper's 3×3 blocks `D_i = m_i I + h² Σ_j A_ij` (Eq. 43), inverted, or one V-cycle
 //!   of [`super::multigrid`] on the system assembled by [`super::assembly`] once per step
-//!   (`"auto"`: the blocks until a solve has run 10 iterations). Forcing term (Eisenstat–Walker):
+//!   (`"auto"`: the blocks until a solve has run 10 iterations). Once assembled, that matrix is
+//!   also CG's product for the rest of the step: the elastic Hessian stays the one of the
+//!   iterate where it was assembled (lagged within a step, like a chord method), while the
+//!   obstacle blocks, self-contact and friction are the iterate's; the step is still judged
+//!   by the exact force residual. Each product costs a sixth of the matrix-free one, and
+//!   cloth-over-ball's Newton iterations per step stayed 3.34 → 3.36 (lagging it across steps
+//!   instead raised them to 4.1). Forcing term (Eisenstat–Walker):
 //!   `‖r − (M + h² H) p‖ ≤ min(½, √(‖r‖/‖r₀‖)) ‖r‖` with `r₀` the step's first residual.
 //! - Obstacles: in the potential, as the log barrier of [`super::obstacle_barrier`] (energy,
 //!   gradient and a PSD 3×3 Hessian block per vertex, the block also in the preconditioner);
@@ -96,10 +102,14 @@ pub struct NewtonScratch {
     /// product in the iteration that assembles it) and its hierarchy (built on first use).
     assembly: Option<Assembly>,
     multigrid: Option<Multigrid>,
-    /// Whether `assembly` holds this iteration's system (else CG's product is matrix-free) …
+    /// Whether `assembly` holds this step's system (then CG's product for the rest of the
+    /// step, module docs; else the product is matrix-free) …
     assembled_current: bool,
     /// … and whether this step's CG is preconditioned by `multigrid` (set up in this step).
     multigrid_active: bool,
+    /// The obstacle barrier's blocks in `assembly` (`h²` not applied), which the product
+    /// replaces by the iterate's.
+    assembled_obstacle: Vec<Sym3>,
 }
 
 impl NewtonScratch {
@@ -138,6 +148,7 @@ impl NewtonScratch {
             multigrid: None,
             assembled_current: false,
             multigrid_active: false,
+            assembled_obstacle: vec![Sym3::ZERO; n],
         };
     }
 
@@ -145,6 +156,7 @@ impl NewtonScratch {
     pub fn begin_step(&mut self) {
         self.projected = false;
         self.multigrid_active = false;
+        self.assembled_current = false;
         self.lag_pending = true;
         self.terms_at.clear();
         self.residual_at_terms = None;
@@ -334,9 +346,7 @@ impl Solver {
         // PCG on (M + h² H) x = r
         // multigrid: the system assembled and the hierarchy set up once per step (at its first
         // iteration, or under "auto" where block Jacobi's CG runs long) and kept for the step's
-        // later iterations, whose CG runs on the matrix-free product (as many CG iterations on
-        // cloth-over-ball as a fresh one, at a quarter of the assembly cost)
-        s.assembled_current = false;
+        // later iterations, as their preconditioner and their CG's product (module docs)
         let preconditioner = self.params.preconditioner;
         if preconditioner == Preconditioner::Multigrid && !s.multigrid_active {
             self.set_up_multigrid(s, model, h2);
@@ -506,14 +516,29 @@ impl Solver {
             Multigrid::new(&assembly.matrix, &Graph::of_bonds(model), &model.kinematic)
         });
         multigrid.setup(&assembly.matrix, &s.contact_block);
+        s.assembled_obstacle
+            .par_iter_mut()
+            .zip(s.obstacle.par_iter())
+            .for_each(|(a, o)| *a = o.hessian);
         s.assembled_current = true;
         s.multigrid_active = true;
     }
 
-    /// `hp = (M + h² (H + H_obstacles)) p` (kinematic rows zero).
+    /// `hp = (M + h² (H + H_obstacles)) p` (kinematic rows zero); where the step's system is
+    /// assembled, `H` is the elastic Hessian where it was assembled (module docs) and the
+    /// obstacle blocks are the iterate's.
     fn apply_newton_system(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
         if let Some(assembly) = s.assembly.as_ref().filter(|_| s.assembled_current) {
-            assembly.matrix.multiply(&s.p, &mut s.hp);
+            let (then, now, p) = (&s.assembled_obstacle, &s.obstacle, &s.p);
+            s.hp.par_iter_mut()
+                .enumerate()
+                .with_min_len(64)
+                .for_each(|(j, hp)| {
+                    *hp = assembly.matrix.row_product(p, j);
+                    if !model.kinematic[j] {
+                        *hp += (now[j].hessian - then[j]) * p[j] * h2;
+                    }
+                });
             s.contact.add_product(model, &s.p, &mut s.hp);
             s.friction.add_product(model, &s.p, &mut s.hp);
             return;
