@@ -122,7 +122,8 @@ impl NewtonScratch {
             energy: vec![0.0; n],
             obstacle: vec![ObstacleTerm::default(); n],
             lags: vec![Lag::default(); n],
-            lag_pending: false,
+            // a fresh scratch is made at the first iteration of a step, after `begin_step`
+            lag_pending: true,
             terms_at: Vec::new(),
             residual_at_terms: None,
             trial: vec![Vec3::ZERO; n],
