@@ -115,12 +115,11 @@ fn scenes_without_driven_motion_never_gain_energy() {
     }
 }
 
-/// KNOWN FAILURE: `cloth-over-ball` runs the paper's `ppd`, whose steps stop at the cap with
-/// the cloth on the ball: its total energy rises by 0.39 J over frame 13 at ci (0.90 J at the
-/// start), and at the default size from 0.90 J to 27.9 J by frame 24 (docs/scenes.md,
-/// "Energy"); `newton-pcg` does not gain energy there but costs several times more per frame.
+/// `cloth-over-ball` (`newton-pcg`, solved steps). Under the paper's `ppd`, whose steps stop at
+/// the cap with the cloth on the ball, its total energy rose by 0.39 J over frame 13 at ci
+/// (0.90 J at the start), and at the default size from 0.90 J to 27.9 J by frame 24
+/// (docs/scenes.md, "Energy").
 #[test]
-#[ignore = "known failure: cloth-over-ball under ppd gains energy (issue #14)"]
 fn the_cloth_over_the_ball_never_gains_energy() {
     assert_energy_never_rises("cloth-over-ball", &["quality=ci"], 30, false);
 }
