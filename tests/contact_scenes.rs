@@ -214,11 +214,24 @@ fn assert_no_frame_intersects(name: &str, extra: &[&str], frames: usize) {
     }
 }
 
+/// Three layers land on the ball and on each other (they cross in frame 9 without
+/// self-contact): no frame intersects, and (issue #14 item 2) under the scene's `newton-pcg`
+/// the layers keep at least half their thickness ξ = 1.5 mm apart in every frame — its barrier
+/// is singular at ξ/2; under `ppd` the stack was pressed to the clamp's floor ξ/20 = 75 µm. At
+/// ci the mesh spacing (7.5 cm) is beyond twice the barrier's reach, so every pair has the
+/// full ξ.
 #[test]
-fn three_layers_over_the_ball_never_intersect() {
-    // 0.4 s: the layers land on the ball and on each other (they cross in frame 9 without
-    // self-contact)
-    assert_no_frame_intersects("cloth-over-ball", &["layers=3"], 24);
+fn three_layers_over_the_ball_never_intersect_and_keep_half_their_thickness() {
+    let stats = run_ci("cloth-over-ball", &["layers=3"], 24, true);
+    let contact = stats
+        .iter()
+        .any(|s| s.extra["contact_pairs"].as_u64() > Some(0));
+    assert!(contact, "the layers never came within the barrier's reach");
+    for s in &stats {
+        assert_eq!(s.extra["intersections"], 0, "frame {} intersects", s.frame);
+        let d = s.extra["min_distance"].as_f64().unwrap();
+        assert!(d >= 0.5 * 0.0015, "frame {}: closest pair {d} m", s.frame);
+    }
 }
 
 #[test]
