@@ -356,7 +356,11 @@ fn stencil_blocks(
     let bending = h.inverse_deformation != Mat3::ZERO;
     let yi = y[i];
     let weight_sum: Real = model.bond_weight[bonds.clone()].iter().sum();
-    for column in 0..s {
+    // the stencil's own column follows from the others where every row is wanted: `∇W_i` reads
+    // only differences of positions, so a common translation of the stencil moves nothing and
+    // each row's blocks sum to zero (one response in |S_i| saved)
+    let first = if diagonal_only { 0 } else { 1 };
+    for column in first..s {
         // the fans' part of dN for a unit move of the stencil vertex: dN = e × g
         let g = if column == 0 {
             h.fan_difference
@@ -440,6 +444,11 @@ fn stencil_blocks(
                 let at = if diagonal_only { row } else { row * s + column };
                 *out[at].col_mut(d) = gathered;
             }
+        }
+    }
+    if !diagonal_only {
+        for row in out.chunks_exact_mut(s) {
+            row[0] = -row[1..].iter().fold(Mat3::ZERO, |a, b| a + *b);
         }
     }
 }
