@@ -5,11 +5,13 @@
 //! Vertex i's energy `W_i` reads its stencil `S_i = {i} ∪ bonds(i)` (the 1-ring: bonds and
 //! fans), so its Gauss–Newton Hessian ([`super::hessian`]) is an `|S_i|×|S_i|` block matrix and
 //! `H` couples each vertex with its 2-ring. The blocks are taken from the matrix-free product
-//! itself: `H_i e_{a,d}` for each stencil vertex a and axis d is the product's response
+//! itself: `H_i e_{a,d}` for each stencil vertex a ≠ i and axis d is the product's response
 //! ([`product_response`]) to a unit displacement, gathered at each stencil vertex as
 //! [`product_gather`] gathers it (the same per-bond terms) — so the assembled `A v` equals the
-//! matrix-free product to rounding (tested), with no second copy of the Hessian's algebra. Then each row sums the blocks of the stencils it belongs to, in a
-//! fixed order (the same bits on any thread count).
+//! matrix-free product to rounding (tested), with no second copy of the Hessian's algebra; the
+//! column of i itself is minus the sum of the others (a common translation moves no `∇W_i`).
+//! Then each row sums the blocks of the stencils it belongs to, in a fixed order (the same
+//! bits on any thread count).
 //!
 //! [`product_gather`]: super::hessian::product_gather
 
