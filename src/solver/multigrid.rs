@@ -182,10 +182,13 @@ impl Multigrid {
             .collect()
     }
 
-    /// The numeric setup for the matrix `fine + diag(extra)`: coarse matrices, smoothers and the
-    /// coarsest factor.
-    pub fn setup(&mut self, fine: &BlockCsr, extra: &[Sym3]) {
-        self.extra.copy_from_slice(extra);
+    /// The numeric setup for the matrix `fine + diag(extra)` (`extra(j)`: row j's diagonal
+    /// addition): coarse matrices, smoothers and the coarsest factor.
+    pub fn setup(&mut self, fine: &BlockCsr, extra: impl Fn(usize) -> Sym3 + Sync) {
+        self.extra
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(j, e)| *e = extra(j));
         for l in 0..self.levels.len() {
             let (done, rest) = self.coarse.split_at_mut(l);
             let matrix = if l == 0 { fine } else { &done[l - 1] };
@@ -624,7 +627,7 @@ mod tests {
         let graph = Graph::of_bonds(model);
         let mut multigrid = Multigrid::new(&assembly.matrix, &graph, &model.kinematic);
         let extra = vec![Sym3::ZERO; model.vertex_count()];
-        multigrid.setup(&assembly.matrix, &extra);
+        multigrid.setup(&assembly.matrix, |j| extra[j]);
         multigrid
     }
 

@@ -98,18 +98,14 @@ pub struct NewtonScratch {
     pub(super) friction: PairFriction,
     contact_force: Vec<Vec3>,
     contact_block: Vec<Sym3>,
-    /// `solver.preconditioner = "multigrid"` or `"auto"`: the assembled system (also CG's
-    /// product in the iteration that assembles it) and its hierarchy (built on first use).
+    /// `solver.preconditioner = "multigrid"` or `"auto"`: the assembled `M + h² H` (also CG's
+    /// product from the iteration that assembles it on) and its hierarchy (built on first use).
     assembly: Option<Assembly>,
     multigrid: Option<Multigrid>,
-    /// Whether `assembly` holds this step's system (then CG's product for the rest of the
-    /// step, module docs; else the product is matrix-free) …
-    assembled_current: bool,
-    /// … and whether this step's CG is preconditioned by `multigrid` (set up in this step).
+    /// Whether `assembly` and `multigrid` hold this step's system (set up in this step): then
+    /// CG is preconditioned by the cycle and its product is the assembled matrix (module docs);
+    /// else the product is matrix-free.
     multigrid_active: bool,
-    /// The obstacle barrier's blocks in `assembly` (`h²` not applied), which the product
-    /// replaces by the iterate's.
-    assembled_obstacle: Vec<Sym3>,
 }
 
 impl NewtonScratch {
@@ -147,9 +143,7 @@ impl NewtonScratch {
             contact_block: vec![Sym3::ZERO; n],
             assembly: None,
             multigrid: None,
-            assembled_current: false,
             multigrid_active: false,
-            assembled_obstacle: vec![Sym3::ZERO; n],
         };
     }
 
@@ -157,7 +151,6 @@ impl NewtonScratch {
     pub fn begin_step(&mut self) {
         self.projected = false;
         self.multigrid_active = false;
-        self.assembled_current = false;
         self.lag_pending = true;
         self.terms_at.clear();
         self.residual_at_terms = None;
@@ -504,40 +497,40 @@ impl Solver {
         true
     }
 
-    /// Assembles the system at the iterate and sets up the multigrid cycle on it (with
-    /// self-contact's diagonal blocks), for the rest of the step.
+    /// Assembles `M + h² H` at the iterate and sets up the multigrid cycle on it with the
+    /// iterate's diagonal blocks of the obstacles and self-contact (which the product takes
+    /// afresh at every iterate), for the rest of the step.
     fn set_up_multigrid(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
         let (inertia, y, neighbors) = (&self.inertia, &self.iterate, &self.neighbor_terms);
         let assembly = s.assembly.get_or_insert_with(|| Assembly::new(model));
-        let obstacle = &s.obstacle;
-        assembly.assemble(model, inertia, y, &s.hessian, neighbors, h2, |j| {
-            obstacle[j].hessian * h2
-        });
+        assembly.assemble(model, inertia, y, &s.hessian, neighbors, h2, |_| Sym3::ZERO);
         let multigrid = s.multigrid.get_or_insert_with(|| {
             Multigrid::new(&assembly.matrix, &Graph::of_bonds(model), &model.kinematic)
         });
-        multigrid.setup(&assembly.matrix, &s.contact_block);
-        s.assembled_obstacle
-            .par_iter_mut()
-            .zip(s.obstacle.par_iter())
-            .for_each(|(a, o)| *a = o.hessian);
-        s.assembled_current = true;
+        let (obstacle, contact) = (&s.obstacle, &s.contact_block);
+        multigrid.setup(&assembly.matrix, |j| {
+            if model.kinematic[j] {
+                contact[j]
+            } else {
+                contact[j] + obstacle[j].hessian * h2
+            }
+        });
         s.multigrid_active = true;
     }
 
     /// `hp = (M + h² (H + H_obstacles)) p` (kinematic rows zero); where the step's system is
-    /// assembled, `H` is the elastic Hessian where it was assembled (module docs) and the
+    /// assembled, `H` is the elastic Hessian where it was assembled (module docs), the
     /// obstacle blocks are the iterate's.
     fn apply_newton_system(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
-        if let Some(assembly) = s.assembly.as_ref().filter(|_| s.assembled_current) {
-            let (then, now, p) = (&s.assembled_obstacle, &s.obstacle, &s.p);
+        if let Some(assembly) = s.assembly.as_ref().filter(|_| s.multigrid_active) {
+            let (obstacle, p) = (&s.obstacle, &s.p);
             s.hp.par_iter_mut()
                 .enumerate()
                 .with_min_len(64)
                 .for_each(|(j, hp)| {
                     *hp = assembly.matrix.row_product(p, j);
                     if !model.kinematic[j] {
-                        *hp += (now[j].hessian - then[j]) * p[j] * h2;
+                        *hp += obstacle[j].hessian * p[j] * h2;
                     }
                 });
             s.contact.add_product(model, &s.p, &mut s.hp);
