@@ -80,6 +80,36 @@ const GAUSS_WEIGHTS: [Real; 4] = [
 ];
 
 impl Barrier {
+    /// The barrier shrunk to reach no farther than `reach` (a pair of one membrane that is
+    /// close at rest, [`crate::contact::pairs`]): the support gives way first, down to ξ, so
+    /// the thickness — the minimum separation a user set — is kept wherever the rest distance
+    /// leaves room for it (`reach ≥ 2ξ`); below that, thickness and support are `reach / 2`
+    /// each.
+    pub fn fitted_within(self, reach: Real) -> Barrier {
+        if self.reach() <= reach {
+            return self;
+        }
+        let (thickness, support) = if reach >= 2.0 * self.thickness {
+            (self.thickness, reach - self.thickness)
+        } else {
+            (0.5 * reach, 0.5 * reach)
+        };
+        Barrier {
+            thickness,
+            support,
+            ..self
+        }
+    }
+
+    /// The gap at which Eq. 47's pair weight is set ([`crate::contact::ContactParams`]'s
+    /// `stiffness`): ξ beyond the thickness, or half the support where the support is
+    /// shorter than 2ξ (a fitted barrier, or `barrier_support < 2`), where `B′(ξ)` would be
+    /// small or zero.
+    #[inline]
+    pub fn reference_gap(&self) -> Real {
+        self.thickness.min(0.5 * self.support)
+    }
+
     /// Distance at which the barrier stops acting: `ξ + d̂` [m].
     #[inline]
     pub fn reach(&self) -> Real {

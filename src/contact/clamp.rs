@@ -11,7 +11,7 @@
 //!
 //! The separation asked of a pair ([`separation_for`]) is ξ/2 normally; a pair that earlier
 //! clamps left closer than ξ may approach to half its distance `d₀` at `start`, but not below
-//! the floor ξ/20. A pair already below the floor (only input or the rest-scaled thickness of
+//! the floor ξ/20. A pair already below the floor (only input or the rest-fitted thickness of
 //! a crumpling membrane put it there) may move apart — its path may dip to `d₀/2` — but not
 //! end closer than `d₀`; otherwise its vertices stay at `start`. So repeated clamps cannot
 //! squeeze a pair to nothing (halving at every clamp did: 1e-11 m in a six-layer pile; a tenth

@@ -247,8 +247,9 @@ impl ContactTopology {
     /// module docs), sorted: vertex–triangle pairs, then edge–edge pairs.
     ///
     /// Two primitives of one membrane closer at rest than twice their reach would feel the
-    /// barrier in the rest state (a fine mesh with a large d̂); their thickness and support
-    /// are scaled down so that the reach is half the rest distance.
+    /// barrier in the rest state (a fine mesh with a large d̂); their barrier is fitted within
+    /// half the rest distance ([`Barrier::fitted_within`]: the support gives way first, so the
+    /// thickness stays where the mesh leaves room for it).
     pub fn candidates(&mut self, boxes: &[Aabb], rest: &[Vec3]) -> Vec<ContactPair> {
         self.candidates_where(boxes, rest, 0.0, |_| (0.0, Real::NEG_INFINITY))
             .into_iter()
@@ -370,12 +371,9 @@ impl ContactTopology {
                 return None;
             }
             if ma == mb {
-                let rest_distance = pair.distance(rest);
-                let limit = 0.5 * rest_distance;
+                let limit = 0.5 * pair.distance(rest);
                 if barrier.reach() > limit {
-                    let scale = limit / barrier.reach();
-                    barrier.thickness *= scale;
-                    barrier.support *= scale;
+                    barrier = barrier.fitted_within(limit);
                     pair.barrier = barrier;
                     if closest > barrier.reach() {
                         return None;
@@ -620,11 +618,9 @@ mod tests {
                 weight: 1.0,
             };
             if ma == mb {
-                barrier.thickness = barrier
-                    .thickness
-                    .min(0.5 * pair.distance(rest) / (1.0 + 4.0));
+                barrier = barrier.fitted_within(0.5 * pair.distance(rest));
             }
-            (pair, barrier.thickness * (1.0 + 4.0))
+            (pair, barrier.reach())
         };
         let mut within = 0;
         for _ in 0..6 {

@@ -527,7 +527,7 @@ impl SelfContact {
         let scale = self.params.stiffness * self.time_step.powi(2) * STANDARD_GRAVITY;
         for (p, _) in &mut pairs {
             let b = p.barrier;
-            p.weight = scale / -log_barrier_derivative(b.thickness, b.support);
+            p.weight = scale / -log_barrier_derivative(b.reference_gap(), b.support);
         }
         let drift = &self.drift;
         let (new_pairs, new_clearance): (Vec<ContactPair>, Vec<Real>) = pairs.into_iter().unzip();

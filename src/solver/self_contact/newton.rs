@@ -12,7 +12,10 @@
 //!   11 % of its ci steps at the cap). So the potential adds a log barrier below ξ that is
 //!   singular at ξ/2, `Ψ_N(d) = Ψ(d) + c B(d − ξ/2; ξ/2)` (Eq. 4's B, C² at ξ), with `c` set so
 //!   that its push at 3ξ/4 equals Ψ's largest, and continued as its second-order Taylor
-//!   expansion below 0.55 ξ (finite for a pair that is already closer).
+//!   expansion below 0.51 ξ (finite for a pair that is already closer). The continuation
+//!   starts that close to the singularity because below it the push only grows linearly: from
+//!   0.55 ξ the twisted tube's load drove pairs to 0.29 ξ (0.92 mm of ξ = 3.2 mm, pairs
+//!   170–485 mm apart at rest); from 0.51 ξ its closest pair stays at 0.50 ξ.
 //! - Gradient `κ Ψ_N′(d) c_k n` at vertex k of the pair (`∂d/∂y_k = c_k n`); Hessian its
 //!   Gauss–Newton part `κ Ψ″(d) (c n)(c n)ᵀ` (PSD; the term `κ Ψ′ ∇²d` is left out), in the
 //!   CG product and, its diagonal blocks, in the preconditioner.
@@ -61,7 +64,7 @@ pub struct ContactBarrier {
 /// Where `Ψ_N`'s inner barrier is singular, and where its Taylor continuation starts, as
 /// fractions of ξ (module docs).
 const INNER_SINGULAR: Real = 0.5;
-const INNER_TAYLOR: Real = 0.55;
+const INNER_TAYLOR: Real = 0.51;
 
 /// `(Ψ_N, Ψ_N′, Ψ_N″)` at distance `d` (module docs).
 pub fn newton_pair_terms(b: &Barrier, d: Real) -> (Real, Real, Real) {
