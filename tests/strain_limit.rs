@@ -38,8 +38,8 @@ fn run(
 }
 
 /// Fig. 7's softest cloth (s₀ = 50 N/m under 20 g), which hangs far past 1.1 unlimited, stops at
-/// `max = 1.1`: no triangle beyond it in any frame, the largest within 1 % of the strain of it,
-/// and, once the first swing is caught, every step solved without the pull-back.
+/// `max = 1.1`: no triangle beyond it in any frame, the largest within 10 % of the strain of it,
+/// and every step solved without the pull-back, the first swing's included.
 #[test]
 fn a_heavy_hanging_cloth_stops_at_its_strain_limit() {
     let base = ["quality=ci", "membrane.material.s0=50"];
@@ -62,15 +62,13 @@ fn a_heavy_hanging_cloth_stops_at_its_strain_limit() {
             "frame {}: stretch {hi}",
             frame + 1
         );
-        if frame >= 5 {
-            let pulled: usize = reports.iter().map(|r| r.strain_limited).sum();
-            let unsolved = reports.iter().filter(|r| r.force_residual > 0.01).count();
-            assert!(
-                pulled == 0 && unsolved == 0,
-                "frame {}: {pulled} pull-backs, {unsolved} unsolved steps",
-                frame + 1
-            );
-        }
+        let pulled: usize = reports.iter().map(|r| r.strain_limited).sum();
+        let unsolved = reports.iter().filter(|r| r.force_residual > 0.01).count();
+        assert!(
+            pulled == 0 && unsolved == 0,
+            "frame {}: {pulled} pull-backs, {unsolved} unsolved steps",
+            frame + 1
+        );
     }
     let last = limited.last().unwrap().1 .1;
     eprintln!("unlimited: largest stretch {unlimited:.4}; limited to 1.1: {last:.5}");
@@ -81,9 +79,11 @@ fn a_heavy_hanging_cloth_stops_at_its_strain_limit() {
 }
 
 /// A pile of limp strips dropped on the ground with self-contact, limited to `[0.9, 1.05]`:
-/// inside the bounds and free of intersections in every frame, through the impact.
+/// inside the bounds and free of intersections in every frame, through the impact, held by
+/// the solve's barrier alone (no pull-back of the safety net), which the impact reaches.
 #[test]
 fn strain_limits_hold_in_every_frame_of_a_pile_with_contact() {
+    let (min, max) = (0.9, 1.05);
     let frames = run(
         "cloth-pile",
         &[
@@ -94,29 +94,31 @@ fn strain_limits_hold_in_every_frame_of_a_pile_with_contact() {
         64,
         true,
     );
-    let mut pulled = 0;
+    let (mut pulled, mut lowest, mut highest): (usize, Real, Real) = (0, Real::INFINITY, 0.0);
     for (frame, (reports, (lo, hi), crossings)) in frames.iter().enumerate() {
         assert!(
-            *lo >= 0.9 * (1.0 - 1e-12) && *hi <= 1.05 * (1.0 + 1e-12),
+            *lo >= min * (1.0 - 1e-12) && *hi <= max * (1.0 + 1e-12),
             "frame {}: stretches [{lo}, {hi}]",
             frame + 1
         );
         assert_eq!(*crossings, 0, "frame {}: intersecting triangles", frame + 1);
         pulled += reports.iter().map(|r| r.strain_limited).sum::<usize>();
+        (lowest, highest) = (lowest.min(*lo), highest.max(*hi));
     }
-    // the impact reaches the limits: the guarantee was exercised
+    eprintln!("stretches over 64 frames: [{lowest:.4}, {highest:.4}], {pulled} pull-backs");
+    assert_eq!(pulled, 0, "the safety net had to act");
+    // the barrier acted: a stretch came within its reach (a quarter of the strain) of a bound
     assert!(
-        pulled > 0,
-        "no pull-back in 64 frames: the test does not reach the limit"
+        highest > max - 0.25 * (max - 1.0) || lowest < min + 0.25 * (1.0 - min),
+        "the pile never came near its limits: [{lowest}, {highest}]"
     );
 }
 
-/// Known failure (session 15): after the pile hits the ground its steps stop at the cap and
-/// the pull-back acts in every step, so the pile freezes where it landed: the barrier acts on
-/// the vertices' deformation gradients, the limit on the triangles, and Newton's line search
-/// does not keep its iterates inside the limit (docs/scenes.md, "Strain limits").
+/// Once the pile lies on the ground (frames 80–100) its steps are solved: the barrier on the
+/// triangles' stretches holds the limit inside the solve (until session 18 a barrier on the
+/// vertices' deformation gradients let the iterates leave it, every late step hit the cap and
+/// the pull-back froze the pile where it landed).
 #[test]
-#[ignore = "known failure: a limited pile freezes after its impact (issue #14 item 7)"]
 fn a_limited_pile_keeps_moving_with_solved_steps_after_its_impact() {
     let frames = run(
         "cloth-pile",

@@ -145,14 +145,13 @@ impl Material {
     }
 }
 
-/// A membrane's law as the kernels evaluate it: the stretching law plus, with a strain limit,
-/// its barrier ([`StretchBarrier`]), at stretches inside `clamp`.
+/// A membrane's law as the kernels evaluate it: the stretching law at stretches inside
+/// `clamp` (a strain limit's barrier acts on the triangles instead, in `newton-pcg`'s potential:
+/// `solver::strain_barrier`).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Law {
     /// The stretching law.
     pub material: Material,
-    /// The strain limit's barrier, if any.
-    pub barrier: Option<StretchBarrier>,
     /// The stretches the law is evaluated at.
     pub clamp: StretchClamp,
 }
@@ -161,31 +160,22 @@ impl Law {
     /// Strain-energy density [J/m²].
     #[inline]
     pub fn energy_density(&self, s: Vec3) -> Real {
-        self.material.energy_density(s) + self.barrier.map_or(0.0, |b| b.energy_density(s))
+        self.material.energy_density(s)
     }
 
-    /// Principal stress, split (the barrier's push adds to `P̂⁺` above, `P̂⁻` below).
+    /// Principal stress, split.
     #[inline]
     pub fn split_stress(&self, s: Vec3) -> SplitStress {
-        let mut split = self.material.split_stress(s);
-        if let Some(b) = self.barrier {
-            let (plus, minus) = b.split_stress(s);
-            split.plus += plus;
-            split.minus += minus;
-        }
-        split
+        self.material.split_stress(s)
     }
 
     /// Diagonal of the principal tangent.
     #[inline]
     pub fn principal_stiffness(&self, s: Vec3) -> Vec3 {
         self.material.principal_stiffness(s)
-            + self
-                .barrier
-                .map_or(Vec3::ZERO, |b| b.principal_stiffness(s))
     }
 
-    /// Off-diagonal second derivatives (the barrier has none).
+    /// Off-diagonal second derivatives.
     #[inline]
     pub fn principal_cross_stiffness(&self, s: Vec3) -> Vec3 {
         self.material.principal_cross_stiffness(s)

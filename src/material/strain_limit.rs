@@ -2,24 +2,26 @@
 //! #14, item 7; the paper lists their absence as its limitation).
 //!
 //! Two layers, documented in docs/scenes.md ("Strain limits"):
-//! - in the solve, a C-IPC-style log barrier on each principal stretch of the vertex's
-//!   deformation gradient, `Ψ_L(λ) = κ [b(max − λ, d̂⁺) + b(λ − min, d̂⁻)]` with
+//! - in the solve (`newton-pcg`), a C-IPC-style log barrier on each principal stretch of every
+//!   triangle (`solver::strain_barrier`), `Ψ_L(λ) = κ [b(max − λ, d̂⁺) + b(λ − min, d̂⁻)]` with
 //!   `b(d, d̂) = −(d − d̂)² ln(d / d̂)` for `d < d̂` (zero beyond, C² at `d̂`), `κ = s₀` and the
-//!   reach `d̂ = min(0.1, (max − 1) / 4)` (and `(1 − min) / 4` below): it carries the load near
-//!   the limit, so a cloth stretched to its limit has its steps solved;
+//!   reach `d̂ = min(0.1, (max − 1) / 4)` (and `(1 − min) / 4` below), singular at the limit
+//!   itself; the line search keeps every triangle inside: it carries the load near the limit,
+//!   so a cloth stretched to its limit has its steps solved;
 //! - after the step, `solver::strain_limit` pulls back, along their step segments, the vertices
-//!   of any triangle still outside the bounds, so that no written triangle ever leaves them.
+//!   of any triangle still outside the bounds (a safety net), so that no written triangle ever
+//!   leaves them.
 //!
 //! Within `ε = 1e-3 d̂` of a bound (and past it) `b` continues as its second-order Taylor
-//! expansion: the stress stays finite and keeps rising, so an iterate that overshoots is pushed
-//! back rather than met by a frozen stress.
+//! expansion: a triangle that starts a step outside (a moving handle, the safety net's
+//! bisection tolerance) meets a finite, still rising stress that pushes it back.
 //!
 //! Relation to [`super::StretchClamp`]: the clamp is the reference code's safety net on the
 //! stretches the *material* sees (stress frozen beyond it; the mesh may stretch further); a
 //! strain limit bounds the *mesh*. Both apply: the barrier is evaluated at the clamped
 //! stretches like the law, so keep the limit inside the clamp.
 
-use crate::math::{Real, Vec3};
+use crate::math::Real;
 use serde::{Deserialize, Serialize};
 
 /// The bounds a scene asks for (`strain_limit = { min = …, max = … }`; either may be left out).
@@ -72,24 +74,17 @@ impl StrainLimit {
         if !self.is_set() {
             return None;
         }
-        // the barrier's bounds, BARRIER_SHARE of the way from 1 to the limit
-        let inner = |m: Real| 1.0 + BARRIER_SHARE * (m - 1.0);
+        // singular at the bounds themselves
         let reach = |gap: Real| (0.25 * gap).min(0.1);
         Some(StretchBarrier {
-            min: self.min.map(inner),
-            max: self.max.map(inner),
-            reach_min: self.min.map_or(0.0, |m| reach(1.0 - inner(m))),
-            reach_max: self.max.map_or(0.0, |m| reach(inner(m) - 1.0)),
+            min: self.min,
+            max: self.max,
+            reach_min: self.min.map_or(0.0, |m| reach(1.0 - m)),
+            reach_max: self.max.map_or(0.0, |m| reach(m - 1.0)),
             kappa: s0,
         })
     }
 }
-
-/// Where the solve's barrier puts its bounds, as a share of the limit's strain: a triangle
-/// stretches more than the deformation gradients of its vertices (by 11 % of the strain at
-/// the top of the hanging cloth held at 1.1), so a barrier at the limit itself would leave the
-/// pull-back to act at every step.
-pub const BARRIER_SHARE: Real = 0.85;
 
 /// The barrier `Ψ_L` of the module docs, per principal stretch.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -132,7 +127,7 @@ fn log_barrier(d: Real, reach: Real) -> (Real, Real, Real) {
 impl StretchBarrier {
     /// `(Ψ_L, ∂Ψ_L/∂λ, ∂²Ψ_L/∂λ²)` of one stretch.
     #[inline]
-    fn terms(&self, s: Real) -> (Real, Real, Real) {
+    pub fn terms(&self, s: Real) -> (Real, Real, Real) {
         let (mut e, mut de, mut dde) = (0.0, 0.0, 0.0);
         if let Some(max) = self.max {
             let (b, db, ddb) = log_barrier(max - s, self.reach_max);
@@ -147,22 +142,6 @@ impl StretchBarrier {
             dde += ddb;
         }
         (self.kappa * e, self.kappa * de, self.kappa * dde)
-    }
-
-    /// Energy density `Σ_m Ψ_L(λ_m)` [J/m²].
-    pub fn energy_density(&self, s: Vec3) -> Real {
-        self.terms(s.x).0 + self.terms(s.y).0 + self.terms(s.z).0
-    }
-
-    /// Principal stress split: the upper bound's push is `P̂⁺ ≥ 0`, the lower bound's `P̂⁻ ≤ 0`.
-    pub fn split_stress(&self, s: Vec3) -> (Vec3, Vec3) {
-        let p = Vec3::new(self.terms(s.x).1, self.terms(s.y).1, self.terms(s.z).1);
-        (p.max(Vec3::ZERO), p.min(Vec3::ZERO))
-    }
-
-    /// Diagonal of the principal tangent (`≥ 0`: the barrier is convex in each stretch).
-    pub fn principal_stiffness(&self, s: Vec3) -> Vec3 {
-        Vec3::new(self.terms(s.x).2, self.terms(s.y).2, self.terms(s.z).2)
     }
 }
 
@@ -182,12 +161,11 @@ mod tests {
     #[test]
     fn derivatives_match_finite_differences() {
         let b = barrier();
-        // the barrier's bounds: 0.915 and 1.0425 (BARRIER_SHARE of the strain)
+        // the barrier's bounds: 0.9 and 1.05 (the limit itself)
         for s in [
-            0.9, 0.915, 0.91501, 0.92, 0.93, 0.97, 1.0, 1.035, 1.04, 1.0424, 1.04249, 1.0425,
-            1.05_f64,
+            0.88, 0.9, 0.90001, 0.91, 0.93, 0.97, 1.0, 1.04, 1.045, 1.0499, 1.04999, 1.05, 1.06_f64,
         ] {
-            let h = 1e-4 * (1.0425 - s).abs().min((s - 0.915).abs()).max(1e-4);
+            let h = 1e-4 * (1.05 - s).abs().min((s - 0.9).abs()).max(1e-4);
             let (e, de, dde) = b.terms(s);
             let fd = (b.terms(s + h).0 - b.terms(s - h).0) / (2.0 * h);
             let fdd = (b.terms(s + h).1 - b.terms(s - h).1) / (2.0 * h);
@@ -206,16 +184,15 @@ mod tests {
     #[test]
     fn zero_inside_the_reach_and_unbounded_at_the_limit() {
         let b = barrier();
-        // bounds 0.915 and 1.0425; reach 0.0106 below the upper, 0.02125 above the lower
-        for s in [0.94, 1.0, 1.031] {
+        // bounds 0.9 and 1.05; reach 0.0125 below the upper, 0.025 above the lower
+        for s in [0.93, 1.0, 1.037] {
             assert_eq!(b.terms(s), (0.0, 0.0, 0.0));
         }
-        assert!(b.terms(1.0425).1 > 1e2 * b.terms(1.038).1);
-        assert!(b.terms(0.915).1 < 1e2 * b.terms(0.92).1);
+        assert!(b.terms(1.05).1 > 1e2 * b.terms(1.045).1);
+        assert!(b.terms(0.9).1 < 1e2 * b.terms(0.905).1);
+        assert!(b.terms(1.045).1 > 0.0 && b.terms(0.91).1 < 0.0);
         // past a bound the stress keeps rising, C¹ with the expansion
-        assert!(b.terms(1.05).1 > b.terms(1.0425).1 && b.terms(0.9).1 < b.terms(0.915).1);
-        let (plus, minus) = b.split_stress(Vec3::new(1.042, 1.0, 0.916));
-        assert!(plus.x > 0.0 && plus.y == 0.0 && minus.z < 0.0 && minus.x == 0.0);
+        assert!(b.terms(1.06).1 > b.terms(1.05).1 && b.terms(0.89).1 < b.terms(0.9).1);
     }
 
     #[test]

@@ -49,8 +49,8 @@ pub struct MembraneConstants {
     pub clamp: StretchClamp,
     /// Strict bounds on the principal stretches of the membrane's triangles.
     pub strain_limit: StrainLimit,
-    /// The strain limit's barrier in the solve (`strain_limit.barrier(s₀)`, kept so that the
-    /// kernels do not rebuild it at every evaluation).
+    /// The strain limit's barrier on the triangles in `newton-pcg`'s potential
+    /// (`strain_limit.barrier(s₀)`; `solver::strain_barrier`).
     pub barrier: Option<StretchBarrier>,
     /// Absolute bending stiffness `k_b` [N/m] (the scene gives it as a multiple of `s₀`).
     pub bending_stiffness: Real,
@@ -80,12 +80,11 @@ pub struct Handle {
 }
 
 impl MembraneConstants {
-    /// The law the kernels evaluate: `material` with the strain limit's barrier, inside `clamp`.
+    /// The law the kernels evaluate: `material` inside `clamp`.
     #[inline]
     pub fn law(&self) -> Law {
         Law {
             material: self.material,
-            barrier: self.barrier,
             clamp: self.clamp,
         }
     }

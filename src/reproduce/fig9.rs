@@ -4,7 +4,7 @@
 //! and the radius of the twisted neck.
 
 use super::data::Table;
-use super::measure::{chain, neck_radius};
+use super::measure::neck_radius;
 use super::plot::{LinePlot, Series};
 use super::sim::{render_tiles, sheet, Sim, Snapshot};
 use super::{Check, Context, Figure, Info, Section};
@@ -16,10 +16,9 @@ use crate::render::sheet::pick_evenly;
 pub const INFO: Info = Info {
     id: "fig9",
     title: "Fig. 9 — twisting cylinder (thickness, massive self-contact)",
-    // under newton-pcg the twisted neck jams late in the run: at the quick size (ξ = 3.2 mm, 1
-    // thread) frames 0–101 took 158 s and frame 102 alone 25 s, 30 of its 33 steps at the cap
-    // with 13 s of CCD (issue #10)
-    estimate: (">20 min", "hours"),
+    // quick: 298 s on 2 threads (session 18; in session 14 the tube jammed late in the run,
+    // more than 20 min)
+    estimate: ("5 min", "hours"),
 };
 
 /// ξ of Table 1 [m].
@@ -49,7 +48,6 @@ pub fn run(ctx: &Context) -> Result<Section> {
     ]);
     let mut tiles = Vec::new();
     let mut worst = Vec::new();
-    let mut necks = Vec::new();
     let mut pairs = Vec::new();
     let mut neck_curves = Vec::new();
     let mut summary = (0, 0.0);
@@ -96,8 +94,6 @@ pub fn run(ctx: &Context) -> Result<Section> {
             }
             ctx.progress.advance(1);
         }
-        let (neck, _) = neck_radius(&sim.state.positions, 20);
-        necks.push(neck);
         worst.push(max_intersections);
         pairs.push(max_pairs);
         neck_curves.push((xi, curve));
@@ -171,23 +167,55 @@ pub fn run(ctx: &Context) -> Result<Section> {
     ));
     let contact = pairs.iter().all(|&p| p > 0);
     section.checks.push(if contact {
-        Check::new(
-            "a thicker membrane keeps a thicker twisted neck",
-            necks[0] > necks[1],
-            format!(
-                "neck radius at the last frame for ξ = 3.2, 1.6 mm: {}",
-                chain(&necks, |v| format!("{:.1} mm", v * 1e3))
-            ),
-        )
+        neck_check(&neck_curves[0].1, &neck_curves[1].1)
     } else {
         Check::undecided(
-            "a thicker membrane keeps a thicker twisted neck",
+            NECK_CLAIM,
             format!(
                 "the tube did not fold onto itself in {time:.2} s (no contact pairs): run longer"
             ),
         )
     });
     Ok(section)
+}
+
+const NECK_CLAIM: &str = "a thicker membrane keeps a thicker twisted neck";
+
+/// The neck claim, decided over the last fifth of the run, frame by frame at the same phase
+/// (`thick`, `thin`: (phase, neck radius) per frame of ξ = 3.2 and 1.6 mm): the neck's radius
+/// moves by millimetres from frame to frame as folds form and slip, as much as the thickness
+/// changes it, so one frame decides nothing (at the quick size the last frame's sign flipped 8
+/// times over the last 30 frames). Shown when the thicker neck is the thicker in every frame of
+/// the window, not shown when in none, undecided otherwise.
+fn neck_check(thick: &[(Real, Real)], thin: &[(Real, Real)]) -> Check {
+    let n = thick.len().min(thin.len());
+    let window = (n / 5).max(1);
+    let differences: Vec<Real> = (n - window..n).map(|f| thick[f].1 - thin[f].1).collect();
+    let thicker = differences.iter().filter(|&&d| d > 0.0).count();
+    let mean = |c: &[(Real, Real)]| c[n - window..n].iter().map(|p| p.1).sum::<Real>() / window as Real;
+    let (lo, hi) = differences
+        .iter()
+        .fold((Real::INFINITY, Real::NEG_INFINITY), |(a, b), &d| (a.min(d), b.max(d)));
+    let evidence = format!(
+        "over the last {window} frames (phase {:.2}–{:.2} rad) the neck of ξ = 3.2 mm is the \
+         thicker in {thicker} of {window}: mean radius {:.1} mm against {:.1} mm, per-frame \
+         difference {:+.1} to {:+.1} mm; at the last frame {:.1} mm against {:.1} mm",
+        thick[n - window].0,
+        thick[n - 1].0,
+        mean(thick) * 1e3,
+        mean(thin) * 1e3,
+        lo * 1e3,
+        hi * 1e3,
+        thick[n - 1].1 * 1e3,
+        thin[n - 1].1 * 1e3,
+    );
+    if thicker == window {
+        Check::new(NECK_CLAIM, true, evidence)
+    } else if thicker == 0 {
+        Check::new(NECK_CLAIM, false, evidence)
+    } else {
+        Check::undecided(NECK_CLAIM, evidence)
+    }
 }
 
 fn caption(xi: Real, sim: &Sim) -> String {

@@ -38,6 +38,7 @@ mod persistent;
 mod projected_newton;
 pub mod residual;
 pub mod self_contact;
+pub mod strain_barrier;
 pub mod strain_limit;
 
 use crate::contact::ContactParams;
@@ -273,6 +274,8 @@ pub struct Solver {
     obstacle_reach: Vec<Real>,
     /// The triangles under a strain limit (None without one).
     strain_limiter: Option<strain_limit::StrainLimiter>,
+    /// The strain limit's barrier in `newton-pcg`'s potential (None without a limit).
+    strain_barrier: Option<strain_barrier::StrainBarrier>,
 }
 
 impl Solver {
@@ -306,6 +309,7 @@ impl Solver {
             inertia: model.masses.clone(),
             obstacle_reach: Vec::new(),
             strain_limiter: strain_limit::StrainLimiter::new(model),
+            strain_barrier: strain_barrier::StrainBarrier::new(model),
             wang_yang: WangYangScratch::default(),
         }
     }
@@ -1034,7 +1038,7 @@ impl Solver {
                     residual_and_block(model, inertia, terms, blocks, predicted, y, h2, j).0
                 };
             });
-        // newton-pcg's barriers (obstacles, self-contact) and obstacle friction are forces of
+        // newton-pcg's barriers (obstacles, self-contact, strain limit) and friction are forces of
         // its equations: no reaction is left free
         let barrier = self.params.method.has_obstacle_barrier();
         if let Some(contact) = self.self_contact.as_mut() {
@@ -1050,6 +1054,10 @@ impl Solver {
             }
         }
         if barrier {
+            if let Some(limit) = self.strain_barrier.as_mut() {
+                limit.evaluate(&self.iterate);
+                limit.add_forces(model, h2, &mut self.final_residual);
+            }
             let (h, t1) = (self.params.time_step, state.time + self.params.time_step);
             projected_newton::add_obstacle_forces(
                 &self.newton,

@@ -256,6 +256,12 @@ impl Solver {
                 .zip(s.trial_obstacle.par_iter())
                 .enumerate()
                 .for_each(|(j, (l, o))| *l = obstacle_barrier::lag(&frames, o, start[j]));
+            // strain limit: the start's triangles inside their bounds (pulled back towards
+            // the step's start, as the guarantee does), so that the line search keeps them
+            // there; the extrapolated start of a cloth held at its limit overshoots it
+            if let Some(limiter) = self.strain_limiter.as_ref() {
+                limiter.limit(start, &mut self.iterate, &model.kinematic);
+            }
             // self-contact: friction lagged at the step's start, and the Newton start swept
             // from it (certified)
             if let Some(contact) = self.self_contact.as_mut() {
@@ -284,15 +290,25 @@ impl Solver {
         }
         // self-contact's barrier and friction at the iterate (zero without self-contact)
         let mut friction_energy = 0.0;
-        if let Some(contact) = self.self_contact.as_mut() {
+        if self.self_contact.is_some() || self.strain_barrier.is_some() {
             s.contact_force.fill(Vec3::ZERO);
             s.contact_block.fill(Sym3::ZERO);
+        }
+        if let Some(contact) = self.self_contact.as_mut() {
             contact.newton_barrier(model, &self.iterate, &mut s.contact);
             s.contact.add_forces(model, &mut s.contact_force);
             s.contact.add_blocks(model, &mut s.contact_block);
             friction_energy = s.friction.evaluate(&self.iterate, &state.positions, h);
             s.friction.add_forces(model, &mut s.contact_force);
             s.friction.add_blocks(model, &mut s.contact_block);
+        }
+        // the strain limit's barrier on the triangles (strain_barrier), in the same buffers
+        let mut strain_energy = 0.0;
+        if let Some(limit) = self.strain_barrier.as_mut() {
+            limit.evaluate(&self.iterate);
+            limit.add_forces(model, h2, &mut s.contact_force);
+            limit.add_blocks(model, h2, &mut s.contact_block);
+            strain_energy = h2 * limit.energy;
         }
         // pass B: r = −∇G, the preconditioner and the force residual (the barriers' push
         // included, so no reaction is left free)
@@ -366,7 +382,7 @@ impl Solver {
         // of G summed per vertex (G itself cancels to ~1e-11 near rest, more than a converging
         // step changes it)
         let (predicted, inertia) = (&self.predicted, &self.inertia);
-        let g0_contact = s.contact.energy + friction_energy;
+        let g0_contact = s.contact.energy + friction_energy + strain_energy;
         let slope = dot(&s.gradient, &s.x); // −∇G·x > 0
         if slope.is_nan() || slope <= 0.0 {
             return 0.0;
@@ -377,6 +393,17 @@ impl Solver {
                 .par_iter_mut()
                 .zip(self.iterate.par_iter().zip(s.x.par_iter()))
                 .for_each(|(q, (y, d))| *q = *y + *d * t);
+            // strain limit: only a trial that keeps the triangles inside their bounds
+            let strain_energy = match self.strain_barrier.as_ref() {
+                None => 0.0,
+                Some(limit) => match limit.trial_energy(&s.trial) {
+                    Some(energy) => h2 * energy,
+                    None => {
+                        t *= 0.5;
+                        continue;
+                    }
+                },
+            };
             // self-contact: only a trial the CCD clears, with its barrier energy
             let contact_energy = match self.self_contact.as_mut() {
                 None => 0.0,
@@ -403,7 +430,8 @@ impl Solver {
                 (&self.iterate, &s.energy, &s.obstacle),
                 (&s.trial, &s.trial_energy, &s.trial_obstacle),
             );
-            let contact = contact_energy + s.friction.energy(&s.trial, &state.positions, h);
+            let contact =
+                contact_energy + s.friction.energy(&s.trial, &state.positions, h) + strain_energy;
             let change = change + (contact - g0_contact);
             // below the rounding of the summed change the energy cannot judge the step: it is
             // taken where it does not raise G beyond that rounding
@@ -535,6 +563,9 @@ impl Solver {
                 });
             s.contact.add_product(model, &s.p, &mut s.hp);
             s.friction.add_product(model, &s.p, &mut s.hp);
+            if let Some(limit) = self.strain_barrier.as_ref() {
+                limit.add_product(model, h2, &s.p, &mut s.hp);
+            }
             return;
         }
         let y = &self.iterate;
@@ -562,6 +593,9 @@ impl Solver {
         });
         s.contact.add_product(model, &s.p, &mut s.hp);
         s.friction.add_product(model, &s.p, &mut s.hp);
+        if let Some(limit) = self.strain_barrier.as_ref() {
+            limit.add_product(model, h2, &s.p, &mut s.hp);
+        }
     }
 }
 
