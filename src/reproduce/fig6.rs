@@ -22,7 +22,7 @@ use crate::render::sheet::Tile;
 pub const INFO: Info = Info {
     id: "fig6",
     title: "Fig. 6 — bending stiffness sweep (cloth on a table)",
-    estimate: ("~3 min", "~1 h"),
+    estimate: ("~4 min", "~1 h"),
 };
 
 /// k_b / s₀ of Table 1.
@@ -51,9 +51,12 @@ struct Sweep {
 
 /// Runs it.
 pub fn run(ctx: &Context) -> Result<Section> {
+    // quick: 2 s, where the drape has settled to ~1 mJ of kinetic energy (at 1 s it still
+    // held 4–11 mJ, the overhang falling at ~0.2 m/s, and the measures of one snapshot of a
+    // moving cloth were not monotone in k_b: session 18)
     let (resolution, frames, tile) = ctx.scale.pick(
         ([12, 9], 6, (240, 150)),
-        ([40, 30], 60, (400, 250)),
+        ([40, 30], 120, (400, 250)),
         ([54, 40], 90, (480, 300)),
     );
     let lengths: [Option<Real>; 2] = [None, Some(THICKNESS)];
