@@ -334,4 +334,29 @@ mod tests {
         }
         assert!((-b.derivative(0.0) - max).abs() < 1e-12 * max);
     }
+
+    #[test]
+    fn a_fitted_barrier_keeps_its_thickness_where_there_is_room_and_stays_continuous() {
+        let b = barrier(); // ξ = 1.5 mm, reach 7.5 mm
+        assert_eq!(b.fitted_within(8e-3), b);
+        // room for ξ: the support gives way
+        let f = b.fitted_within(5e-3);
+        assert_eq!(f.thickness, b.thickness);
+        assert!((f.reach() - 5e-3).abs() < 1e-15);
+        // below 2ξ both are halved, continuous at 2ξ
+        let at = b.fitted_within(2.0 * b.thickness);
+        let below = b.fitted_within(2.0 * b.thickness * (1.0 - 1e-9));
+        assert!((at.thickness - below.thickness).abs() < 1e-11);
+        assert!((at.support - below.support).abs() < 1e-11);
+        let small = b.fitted_within(1e-3);
+        assert_eq!((small.thickness, small.support), (5e-4, 5e-4));
+        // the weight's reference gap pushes for every fitted barrier (B′ < 0 there)
+        for r in [8e-3, 5e-3, 3e-3, 2e-3, 1e-3, 1e-5] {
+            let f = b.fitted_within(r);
+            let g = f.reference_gap();
+            assert!(g > 0.0 && g < f.support, "{r}: {f:?}");
+            assert!(log_barrier_derivative(g, f.support) < 0.0);
+        }
+        assert_eq!(b.reference_gap(), b.thickness);
+    }
 }
