@@ -17,7 +17,7 @@
 
 use super::hessian::{fan_difference, product_response, ProductInputs, VertexHessian};
 use super::kernels::{through_bond, wing_difference, wing_difference_of, NeighborTerms};
-use crate::math::{outer, Mat3, Real, Sym3, Vec3};
+use crate::math::{outer, Mat3, Real, Vec3};
 use crate::model::Model;
 use rayon::prelude::*;
 
@@ -145,7 +145,7 @@ pub struct Assembly {
     sources: Vec<(usize, usize)>,
     /// The stencil blocks of the last assembly.
     local: Vec<Mat3>,
-    /// `A` (elastic Hessian, mass and the diagonal terms of the last assembly).
+    /// `A` (elastic Hessian and mass of the last assembly).
     pub matrix: BlockCsr,
 }
 
@@ -207,9 +207,10 @@ impl Assembly {
         }
     }
 
-    /// Fills `matrix` with `A = M + h² H + diagonal(j)` at `y` (pass A's `hessian` and
-    /// `neighbors` at `y`; `M` the inertia weights, [`super::attachment`]); kinematic rows and
-    /// columns are those of the identity.
+    /// Fills `matrix` with `A = M + h² H` at `y` (pass A's `hessian` and `neighbors` at `y`;
+    /// `M` the inertia weights, [`super::attachment`]); kinematic rows and columns are those of
+    /// the identity. Barrier blocks are the multigrid set-up's diagonal additions
+    /// ([`super::multigrid::Multigrid::setup`]), not the matrix's.
     #[allow(clippy::too_many_arguments)]
     pub fn assemble(
         &mut self,
@@ -219,7 +220,6 @@ impl Assembly {
         hessian: &[VertexHessian],
         neighbors: &[NeighborTerms],
         h2: Real,
-        diagonal: impl Fn(usize) -> Sym3 + Sync,
     ) {
         fill_stencils(
             model,
@@ -260,7 +260,7 @@ impl Assembly {
                     *a * h2
                 };
             }
-            row[d] += Mat3::from_diagonal(Vec3::splat(inertia[r])) + diagonal(r).to_mat3();
+            row[d] += Mat3::from_diagonal(Vec3::splat(inertia[r]));
         });
     }
 }
@@ -497,9 +497,9 @@ mod tests {
         for bending in [false, true] {
             let (model, y, hessian, terms) = system(bending, 3);
             let n = model.vertex_count();
-            let (h2, extra) = (1e-4, |j: usize| Sym3::from_scale(0.01 * j as Real));
+            let h2 = 1e-4;
             let mut assembly = Assembly::new(&model);
-            assembly.assemble(&model, &model.masses, &y, &hessian, &terms, h2, extra);
+            assembly.assemble(&model, &model.masses, &y, &hessian, &terms, h2);
             // kinematic vertices do not move (CG's p is zero there)
             let mut v = displacement(n, 3);
             for (v, _) in v.iter_mut().zip(&model.kinematic).filter(|(_, k)| **k) {
@@ -511,7 +511,7 @@ mod tests {
             let scale = hv.iter().map(|e| e.length()).fold(0.0, Real::max) * h2;
             assert!(scale > 0.0);
             for j in (0..n).filter(|&j| !model.kinematic[j]) {
-                let expected = v[j] * model.masses[j] + hv[j] * h2 + extra(j) * v[j];
+                let expected = v[j] * model.masses[j] + hv[j] * h2;
                 assert!(
                     (got[j] - expected).length() <= 1e-10 * scale,
                     "bending {bending}, vertex {j}: {} vs {expected}",
@@ -547,9 +547,7 @@ mod tests {
             let n = model.vertex_count();
             let h2 = 1e-4;
             let mut assembly = Assembly::new(&model);
-            assembly.assemble(&model, &model.masses, &y, &hessian, &terms, h2, |_| {
-                Sym3::ZERO
-            });
+            assembly.assemble(&model, &model.masses, &y, &hessian, &terms, h2);
             let mut diagonal = vec![Vec3::ZERO; n];
             HessianDiagonal::new(&model).compute(
                 &model,

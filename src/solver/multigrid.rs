@@ -617,17 +617,14 @@ mod tests {
             .map(|i| newton_terms(&model, &y, i, &mut hessian[i]).0)
             .collect();
         let mut assembly = Assembly::new(&model);
-        assembly.assemble(&model, &model.masses, &y, &hessian, &terms, h * h, |_| {
-            Sym3::ZERO
-        });
+        assembly.assemble(&model, &model.masses, &y, &hessian, &terms, h * h);
         (model, assembly)
     }
 
     fn hierarchy(model: &Model, assembly: &Assembly) -> Multigrid {
         let graph = Graph::of_bonds(model);
         let mut multigrid = Multigrid::new(&assembly.matrix, &graph, &model.kinematic);
-        let extra = vec![Sym3::ZERO; model.vertex_count()];
-        multigrid.setup(&assembly.matrix, |j| extra[j]);
+        multigrid.setup(&assembly.matrix, |_| Sym3::ZERO);
         multigrid
     }
 

@@ -531,7 +531,7 @@ impl Solver {
     fn set_up_multigrid(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
         let (inertia, y, neighbors) = (&self.inertia, &self.iterate, &self.neighbor_terms);
         let assembly = s.assembly.get_or_insert_with(|| Assembly::new(model));
-        assembly.assemble(model, inertia, y, &s.hessian, neighbors, h2, |_| Sym3::ZERO);
+        assembly.assemble(model, inertia, y, &s.hessian, neighbors, h2);
         let multigrid = s.multigrid.get_or_insert_with(|| {
             Multigrid::new(&assembly.matrix, &Graph::of_bonds(model), &model.kinematic)
         });
@@ -561,11 +561,7 @@ impl Solver {
                         *hp += obstacle[j].hessian * p[j] * h2;
                     }
                 });
-            s.contact.add_product(model, &s.p, &mut s.hp);
-            s.friction.add_product(model, &s.p, &mut s.hp);
-            if let Some(limit) = self.strain_barrier.as_ref() {
-                limit.add_product(model, h2, &s.p, &mut s.hp);
-            }
+            self.add_pair_products(s, model, h2);
             return;
         }
         let y = &self.iterate;
@@ -591,6 +587,12 @@ impl Solver {
                         * h2;
             }
         });
+        self.add_pair_products(s, model, h2);
+    }
+
+    /// Adds the products of the terms over pairs and triangles (self-contact's barrier and
+    /// friction, the strain limit's barrier) to `hp`, on either product path.
+    fn add_pair_products(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
         s.contact.add_product(model, &s.p, &mut s.hp);
         s.friction.add_product(model, &s.p, &mut s.hp);
         if let Some(limit) = self.strain_barrier.as_ref() {

@@ -60,6 +60,9 @@ struct Terms {
 pub struct StrainBarrier {
     triangles: Vec<Triangle>,
     terms: Vec<Terms>,
+    /// The triangles whose barrier acts at the iterate (the forces', blocks' and products'
+    /// loops run over these alone).
+    active: Vec<u32>,
     /// `Σ_t A_t Σ_k Ψ_L(σ_k)` at the iterate [J].
     pub energy: Real,
 }
@@ -196,6 +199,7 @@ impl StrainBarrier {
             .collect();
         (!triangles.is_empty()).then(|| StrainBarrier {
             terms: vec![Terms::default(); triangles.len()],
+            active: Vec::new(),
             triangles,
             energy: 0.0,
         })
@@ -209,6 +213,19 @@ impl StrainBarrier {
             .zip(triangles.par_iter())
             .for_each(|(t, tri)| *t = tri.terms(|v| y[v as usize]));
         self.energy = self.terms.iter().map(|t| t.energy).sum();
+        self.active.clear();
+        self.active
+            .extend((0..self.terms.len() as u32).filter(|&k| {
+                let t = &self.terms[k as usize];
+                t.weights.iter().any(|&w| w != 0.0) || t.gradient.iter().any(|g| *g != Vec3::ZERO)
+            }));
+    }
+
+    /// The acting triangles with their terms.
+    fn acting(&self) -> impl Iterator<Item = (&Triangle, &Terms)> {
+        self.active
+            .iter()
+            .map(|&k| (&self.triangles[k as usize], &self.terms[k as usize]))
     }
 
     /// The barrier's energy at the line-search trial `y` [J], or `None` where the trial takes
@@ -232,7 +249,7 @@ impl StrainBarrier {
 
     /// Adds `−h² ∂E_L/∂y` to `r` (the step residual `−∇G`); kinematic vertices untouched.
     pub fn add_forces(&self, model: &Model, h2: Real, r: &mut [Vec3]) {
-        for (tri, t) in self.triangles.iter().zip(&self.terms) {
+        for (tri, t) in self.acting() {
             for (&v, g) in tri.vertices.iter().zip(&t.gradient) {
                 if !model.kinematic[v as usize] {
                     r[v as usize] -= *g * h2;
@@ -243,7 +260,7 @@ impl StrainBarrier {
 
     /// Adds the diagonal 3×3 blocks of `h²` times the projected Hessian.
     pub fn add_blocks(&self, model: &Model, h2: Real, blocks: &mut [Sym3]) {
-        for (tri, t) in self.triangles.iter().zip(&self.terms) {
+        for (tri, t) in self.acting() {
             for (g, &w) in t.modes.iter().zip(&t.weights) {
                 if w == 0.0 {
                     continue;
@@ -260,7 +277,7 @@ impl StrainBarrier {
     /// Adds `h²` times the projected Hessian applied to `p` to `hp` (free rows and columns).
     pub fn add_product(&self, model: &Model, h2: Real, p: &[Vec3], hp: &mut [Vec3]) {
         let free = |v: u32| !model.kinematic[v as usize];
-        for (tri, t) in self.triangles.iter().zip(&self.terms) {
+        for (tri, t) in self.acting() {
             for (g, &w) in t.modes.iter().zip(&t.weights) {
                 if w == 0.0 {
                     continue;
