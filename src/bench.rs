@@ -220,6 +220,8 @@ pub struct SceneBench {
     pub simulated_seconds: Real,
     /// Worker threads of the pool the solver ran on.
     pub threads: usize,
+    /// Where the steps ran: `cpu`, or `gpu: ` and the adapter.
+    pub backend: String,
     /// Self-contact on.
     pub contact: bool,
     /// Wall time per 1/60 s of simulated time [ms]: all of `Solver::step`.
@@ -269,18 +271,30 @@ pub fn bench_scene(
     loaded.check_initial_intersections(&built)?;
     let (model, mut state) = (built.model, built.state);
     let params = scene.solver_params();
-    let mut solver = Solver::new(&model, params, &state);
-    let steps = frames.max(1) * scene.steps_per_frame();
+    let mut stepper = crate::gpu::Stepper::new(&model, params, &state, None)
+        .map_err(|e| crate::error::Error::Scene(format!("solver.backend: {e}")))?;
+    if let Some(note) = stepper.note.take() {
+        eprintln!("note: {note}");
+    }
+    let steps_per_frame = scene.steps_per_frame();
+    let steps = frames.max(1) * steps_per_frame;
     let mut timings = StepTimings::default();
     let mut linear = 0;
     let (mut iterations, mut pairs_sum, mut pairs_max, mut clamped) = (0, 0, 0, 0);
     let mut candidates = 0;
     let (mut at_cap, mut unsolved, mut worst) = (0usize, 0usize, 0.0 as Real);
     let started = Instant::now();
-    for step in 0..steps {
-        let report = solver.step(&model, &mut state).map_err(|e| {
-            crate::error::Error::Diverged(format!("{}: step {}: {e}", scene.name, step + 1))
-        })?;
+    // frame by frame, as `run` steps (the GPU reads back once per frame)
+    let mut reports = Vec::with_capacity(steps);
+    for frame in 0..frames.max(1) {
+        let frame_reports = stepper
+            .advance(&model, &mut state, steps_per_frame)
+            .map_err(|e| {
+                crate::error::Error::Diverged(format!("{}: frame {}: {e}", scene.name, frame + 1))
+            })?;
+        reports.extend(frame_reports);
+    }
+    for report in reports {
         timings += report.timings;
         iterations += report.iterations;
         linear += report.linear_iterations;
@@ -307,6 +321,7 @@ pub fn bench_scene(
         time_step: params.time_step,
         simulated_seconds: simulated,
         threads: rayon::current_num_threads(),
+        backend: stepper.backend(),
         contact: params.contact.enabled,
         ms_per_frame: per_frame(wall),
         global_ms: per_frame(timings.global),

@@ -11,6 +11,7 @@ pub mod bench;
 pub mod contact;
 pub mod error;
 pub mod export;
+pub mod gpu;
 pub mod io;
 pub mod live;
 pub mod material;

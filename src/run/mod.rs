@@ -11,6 +11,7 @@ pub mod simulation;
 
 use crate::contact::certify;
 use crate::error::{Error, Result};
+use crate::gpu::Stepper;
 use crate::io::{write_atomic, FrameStats, FrameWriter, MeshFormat, StatsLog};
 use crate::math::{Real, Vec3};
 use crate::model::{Model, State};
@@ -40,7 +41,7 @@ pub struct Provenance {
     pub method: String,
     /// Worker threads of the pool the run uses.
     pub threads: usize,
-    /// Where the simulation runs (`cpu`).
+    /// Where the simulation runs: `cpu`, or `gpu: ` and the adapter.
     pub backend: String,
 }
 
@@ -258,8 +259,13 @@ pub fn run_scene_with_warnings(
     }
     let certify_triangles = certify.then(|| built.triangles.clone());
     let (model, mut state) = (built.model, built.state);
-    let mut solver = Solver::new(&model, scene.solver_params(), &state);
-    let provenance = Provenance::current(scene);
+    let mut stepper = Stepper::new(&model, scene.solver_params(), &state, None)
+        .map_err(|e| Error::Scene(format!("solver.backend: {e}")))?;
+    if let Some(note) = stepper.note.take() {
+        warn(note);
+    }
+    let mut provenance = Provenance::current(scene);
+    provenance.backend = stepper.backend();
     let steps_per_frame = scene.steps_per_frame();
     let n = model.vertex_count();
     let mut summary = RunSummary {
@@ -307,12 +313,14 @@ pub fn run_scene_with_warnings(
                     ck.frame
                 )));
             }
-            solver
+            stepper
+                .solver
                 .restore_persistent_state(ck.solver.clone())
                 .map_err(bad)?;
             state.positions.clone_from(&ck.positions);
             state.velocities.clone_from(&ck.velocities);
             state.time = ck.time;
+            stepper.set_state(&model, &state);
             summary.frames = ck.frame;
             if frames == ck.frame {
                 summary.wall_seconds = started.elapsed().as_secs_f64();
@@ -338,7 +346,7 @@ pub fn run_scene_with_warnings(
                 FrameWriter::create(dir, format, built.triangles, n, scene.output.frame_rate)?;
             let mut stats_log = StatsLog::create_in(dir)?;
             let mut first = frame_stats(&model, &state, 0, 0.0, 0, 0, 0.0);
-            energy_into(&mut first, &model, &state, &solver);
+            energy_into(&mut first, &model, &state, &stepper.solver);
             StepTotals::default().write_into(&mut first);
             if let Some(triangles) = &certify_triangles {
                 certify_into(&mut first, &state.positions, triangles);
@@ -346,7 +354,7 @@ pub fn run_scene_with_warnings(
             provenance.write_into(&mut first);
             writer.write_frame(0, &state.positions)?;
             stats_log.push(&first)?;
-            checkpoint::write(dir, &checkpoint_of(0, &state, &solver))?;
+            checkpoint::write(dir, &checkpoint_of(0, &state, &stepper.solver))?;
             progress(&first, frames);
             (writer, stats_log, 1)
         }
@@ -360,11 +368,11 @@ pub fn run_scene_with_warnings(
         let frame_start = Instant::now();
         let mut totals = StepTotals::default();
         let mut residual = 0.0;
-        for _ in 0..steps_per_frame {
-            let report = solver
-                .step(&model, &mut state)
-                .map_err(|e| Error::Diverged(format!("frame {frame}: {e}")))?;
-            totals.add(&report, solver.params.force_tolerance);
+        let reports = stepper
+            .advance(&model, &mut state, steps_per_frame)
+            .map_err(|e| Error::Diverged(format!("frame {frame}: {e}")))?;
+        for report in &reports {
+            totals.add(report, stepper.solver.params.force_tolerance);
             residual = report.residual;
         }
         let wall_ms = frame_start.elapsed().as_secs_f64() * 1e3;
@@ -377,7 +385,7 @@ pub fn run_scene_with_warnings(
             totals.iterations,
             residual,
         );
-        energy_into(&mut stats, &model, &state, &solver);
+        energy_into(&mut stats, &model, &state, &stepper.solver);
         totals.write_into(&mut stats);
         if let Some(triangles) = &certify_triangles {
             certify_into(&mut stats, &state.positions, triangles);
@@ -391,7 +399,7 @@ pub fn run_scene_with_warnings(
         writer.write_frame(frame, &state.positions)?;
         stats_log.push(&stats)?;
         // last: a checkpoint at frame k means every output of frame k is on disk
-        checkpoint::write(dir, &checkpoint_of(frame, &state, &solver))?;
+        checkpoint::write(dir, &checkpoint_of(frame, &state, &stepper.solver))?;
         summary.frames = frame;
         progress(&stats, frames);
     }

@@ -86,6 +86,8 @@ pub struct SolverParams {
     pub preconditioner: Preconditioner,
     /// Descent: the initial step length α of Wang & Yang's method.
     pub descent_step: Real,
+    /// Where the steps run (`cpu`, `gpu`, `auto`; [`crate::gpu`]); `--backend` overrides it.
+    pub backend: crate::gpu::Backend,
 }
 
 impl Default for SolverParams {
@@ -104,6 +106,7 @@ impl Default for SolverParams {
             anderson_window: 5,
             preconditioner: Preconditioner::default(),
             descent_step: 1.0,
+            backend: crate::gpu::Backend::Cpu,
         }
     }
 }

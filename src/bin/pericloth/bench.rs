@@ -81,6 +81,7 @@ fn print_header(r: &SceneBench) {
         r.time_step,
         if r.contact { "on" } else { "off" }
     );
+    println!("backend: {}", r.backend);
     println!("ms per simulated frame (1/60 s):");
     println!(
         "{:>7} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8} {:>11} {:>9} {:>10} {:>8} {:>7} {:>9} {:>10}",

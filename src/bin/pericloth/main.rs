@@ -51,12 +51,12 @@ enum Command {
         /// Continue the stopped run in DIR from its last written frame (DIR/checkpoint.bin,
         /// DIR/scene.toml) up to --frames (default: the frame count it was started with);
         /// later stats lines and point cache samples are dropped first.
-        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "out", "set", "replay"])]
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "out", "set", "replay", "backend"])]
         resume: Option<PathBuf>,
         /// Run the live session recorded in DIR (`pericloth live --out DIR`) again, applying
         /// its inputs at the same steps: the frames are the session's (into --out, default
         /// DIR/replay).
-        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "set", "frames", "certify", "preview", "format"])]
+        #[arg(long, value_name = "DIR", conflicts_with_all = ["scene", "set", "frames", "certify", "preview", "format", "backend"])]
         replay: Option<PathBuf>,
         /// Output directory (default: out/<scene name>).
         #[arg(long, value_name = "DIR")]
@@ -86,6 +86,8 @@ enum Command {
         /// exact test) and `min_distance` (between non-adjacent primitives) to stats.jsonl.
         #[arg(long)]
         certify: bool,
+        #[command(flatten)]
+        backend: BackendArgs,
     },
     /// Run a scene continuously and show it in a browser page where the mouse drags the cloth.
     ///
@@ -179,7 +181,36 @@ enum Command {
         /// With --scene: print JSON instead of a table.
         #[arg(long)]
         json: bool,
+        #[command(flatten)]
+        backend: BackendArgs,
     },
+}
+
+/// Where the steps run (`run`, `bench --scene`).
+#[derive(clap::Args, Debug)]
+struct BackendArgs {
+    /// Where the steps run: cpu, gpu (a hardware GPU adapter, or the one --gpu-adapter names;
+    /// needs a build with `--features gpu`) or auto (the GPU where there is one and it runs the
+    /// scene, else the CPU); the same as --set solver.backend=B.
+    #[arg(long, value_name = "B", value_parser = ["cpu", "gpu", "auto"])]
+    backend: Option<String>,
+    /// The GPU adapter to take, by (part of) its name, CPU adapters included (e.g. llvmpipe,
+    /// Mesa's lavapipe); the same as PERICLOTH_GPU_ADAPTER=NAME.
+    #[arg(long, value_name = "NAME")]
+    gpu_adapter: Option<String>,
+}
+
+impl BackendArgs {
+    /// Appends `--backend` to the overrides and passes `--gpu-adapter` on (before any thread
+    /// starts: the environment is read when the GPU is opened).
+    fn apply(self, set: &mut Vec<String>) {
+        if let Some(b) = self.backend {
+            set.push(format!("solver.backend={b}"));
+        }
+        if let Some(name) = self.gpu_adapter {
+            std::env::set_var("PERICLOTH_GPU_ADAPTER", name);
+        }
+    }
 }
 
 fn parse_format(s: &str) -> Result<MeshFormat, String> {
@@ -213,13 +244,18 @@ fn main() -> ExitCode {
             quiet,
             preview,
             certify,
+            backend,
         } => run(
             scene.as_deref(),
             resume,
             out,
             frames,
             threads,
-            &set,
+            &{
+                let mut set = set;
+                backend.apply(&mut set);
+                set
+            },
             RunFlags {
                 format,
                 quiet,
@@ -251,11 +287,13 @@ fn main() -> ExitCode {
             mut set,
             frames,
             json,
+            backend,
         } => match scene {
             Some(scene) => {
                 if let Some(q) = quality {
                     set.insert(0, format!("quality={q}"));
                 }
+                backend.apply(&mut set);
                 bench::run_scene(&scene, &set, frames, threads.as_deref(), json)
             }
             None if quality.is_some() || !set.is_empty() || json => {

@@ -1,0 +1,539 @@
+//! `GpuSolver`: `ppd`'s step on the device (module docs of [`super`], kernels in `ppd.wgsl`).
+//!
+//! A step is one compute pass: `begin_step`, `predict`, then `max_iterations` times pass A,
+//! pass B, `gather_force` (the iteration's force residual), pass C and `check` (the stop, as
+//! `Solver::step` judges it: the force tolerance or the move tolerance), then pass A and
+//! `measure` at the final iterate (the step's reported force residual), `finish` (its
+//! statistics) and `end_step` (velocities, positions). Once a step has stopped, the remaining
+//! iterations' kernels are dispatched with zero workgroups (indirect dispatch sizes that
+//! `check` sets). Nothing is read back until [`GpuSolver::advance`] has
+//! recorded all its steps: then positions, velocities and every step's statistics come back in
+//! one copy.
+
+use super::context::GpuContext;
+use super::layout::{self, Control, Params, StepStat, Terms, TERMS_BYTES};
+use crate::math::{Real, Vec3};
+use crate::model::{Model, State};
+use crate::solver::{StepReport, StepTimings};
+use std::time::Instant;
+use wgpu::util::DeviceExt;
+use wgpu::{BufferUsages, ShaderStages};
+
+/// Storage buffers the kernels bind (`ppd.wgsl`, bindings 1–13).
+pub const STORAGE_BUFFERS: u32 = 13;
+/// Threads per workgroup of the per-vertex kernels (`WG` in `ppd.wgsl`).
+const WORKGROUP: u32 = 64;
+/// Steps recorded between two read-backs at most (the statistics buffer's length).
+const MAX_BATCH: usize = 1024;
+
+struct Pipelines {
+    begin_step: wgpu::ComputePipeline,
+    predict: wgpu::ComputePipeline,
+    pass_a: wgpu::ComputePipeline,
+    pass_b: wgpu::ComputePipeline,
+    gather_force: wgpu::ComputePipeline,
+    pass_c: wgpu::ComputePipeline,
+    check: wgpu::ComputePipeline,
+    pass_a_final: wgpu::ComputePipeline,
+    measure: wgpu::ComputePipeline,
+    finish: wgpu::ComputePipeline,
+    end_step: wgpu::ComputePipeline,
+}
+
+/// The step of `ppd` on a GPU, its state resident there.
+pub struct GpuSolver {
+    ctx: GpuContext,
+    pipelines: Pipelines,
+    bind_group: wgpu::BindGroup,
+    /// The iteration kernels' dispatch sizes (`ppd.wgsl`, group 1) and their bind group.
+    dispatch: wgpu::Buffer,
+    dispatch_group: wgpu::BindGroup,
+    positions: wgpu::Buffer,
+    moves: wgpu::Buffer,
+    velocities: wgpu::Buffer,
+    terms: wgpu::Buffer,
+    delta: wgpu::Buffer,
+    kinematic_target: wgpu::Buffer,
+    control: wgpu::Buffer,
+    stats: wgpu::Buffer,
+    readback: wgpu::Buffer,
+    n: usize,
+    workgroups: u32,
+    max_iterations: usize,
+    time_step: Real,
+    /// The positions the handles' motions start from (the initial state's).
+    initial_positions: Vec<Vec3>,
+    /// The kinematic vertices' targets as last uploaded (`hi`, `lo` per vertex; free vertices
+    /// zero).
+    targets: Vec<[f32; 4]>,
+}
+
+/// The first `size` bytes of a mappable buffer, once the queue's work before it is done.
+fn read_back(device: &wgpu::Device, buffer: &wgpu::Buffer, size: u64) -> Result<Vec<u8>, String> {
+    let slice = buffer.slice(0..size);
+    let (sender, receiver) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        let _ = sender.send(r);
+    });
+    device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| format!("GPU: waiting for the device failed: {e}"))?;
+    receiver
+        .recv()
+        .map_err(|e| format!("GPU: the read-back never came: {e}"))?
+        .map_err(|e| format!("GPU: the read-back failed: {e}"))?;
+    let data = slice
+        .get_mapped_range()
+        .map_err(|e| format!("GPU: the read-back could not be mapped: {e}"))?
+        .to_vec();
+    buffer.unmap();
+    Ok(data)
+}
+
+fn storage(device: &wgpu::Device, label: &str, bytes: &[u8]) -> wgpu::Buffer {
+    // a binding may not be empty
+    let pad = [0u8; 16];
+    let contents = if bytes.is_empty() { &pad[..] } else { bytes };
+    device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+        label: Some(label),
+        contents,
+        usage: BufferUsages::STORAGE | BufferUsages::COPY_DST | BufferUsages::COPY_SRC,
+    })
+}
+
+fn zeroed(device: &wgpu::Device, label: &str, size: u64) -> wgpu::Buffer {
+    device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some(label),
+        size: size.max(16),
+        usage: BufferUsages::STORAGE | BufferUsages::COPY_DST | BufferUsages::COPY_SRC,
+        mapped_at_creation: false,
+    })
+}
+
+impl GpuSolver {
+    /// Uploads `model` and `initial` and builds the kernels; the caller has checked
+    /// [`super::supported`].
+    pub fn new(
+        ctx: GpuContext,
+        model: &Model,
+        params: &crate::solver::SolverParams,
+        initial: &State,
+    ) -> Result<GpuSolver, String> {
+        super::supported(model, params)?;
+        let n = model.vertex_count();
+        let workgroups = (n as u32).div_ceil(WORKGROUP).max(1);
+        let device = &ctx.device;
+        let h = params.time_step;
+        let free = model.kinematic.iter().filter(|k| !**k).count().max(1);
+        let uniform = Params {
+            n: n as u32,
+            max_iterations: params.max_iterations as u32,
+            workgroups,
+            step_length: params.step_length as u32,
+            h: h as f32,
+            h2: (h * h) as f32,
+            force_tolerance: params.force_tolerance as f32,
+            tolerance: params.tolerance as f32,
+            gravity: layout::vec4(model.gravity, 0.0),
+            free_count: free as f32,
+            pad: [0.0; 3],
+        };
+        let params_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some("params"),
+            contents: bytemuck::bytes_of(&uniform),
+            usage: BufferUsages::UNIFORM,
+        });
+        let vertices = storage(
+            device,
+            "vertices",
+            bytemuck::cast_slice(&layout::vertices(model)),
+        );
+        let bonds = storage(device, "bonds", bytemuck::cast_slice(&layout::bonds(model)));
+        let fans = storage(device, "fans", bytemuck::cast_slice(&layout::fans(model)));
+        let membranes = storage(
+            device,
+            "membranes",
+            bytemuck::cast_slice(&layout::membranes(model)),
+        );
+        let v4 = 16u64;
+        let positions = zeroed(device, "positions", 2 * n as u64 * v4);
+        let moves = zeroed(device, "moves", 2 * n as u64 * v4);
+        let velocities = zeroed(device, "velocities", n as u64 * v4);
+        let kinematic_target = zeroed(device, "kinematic_target", 2 * n as u64 * v4);
+        let terms = zeroed(device, "terms", n as u64 * TERMS_BYTES);
+        let delta = zeroed(device, "delta", n as u64 * v4);
+        let partials = zeroed(device, "partials", workgroups as u64 * v4);
+        let control = zeroed(device, "control", std::mem::size_of::<Control>() as u64);
+        let stat_bytes = std::mem::size_of::<StepStat>() as u64;
+        let stats = zeroed(device, "stats", MAX_BATCH as u64 * stat_bytes);
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("readback"),
+            size: 3 * n as u64 * v4 + MAX_BATCH as u64 * stat_bytes,
+            usage: BufferUsages::MAP_READ | BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+
+        let mut entries = vec![wgpu::BindGroupLayoutEntry {
+            binding: 0,
+            visibility: ShaderStages::COMPUTE,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        }];
+        for binding in 1..=STORAGE_BUFFERS {
+            entries.push(wgpu::BindGroupLayoutEntry {
+                binding,
+                visibility: ShaderStages::COMPUTE,
+                ty: wgpu::BindingType::Buffer {
+                    ty: wgpu::BufferBindingType::Storage { read_only: false },
+                    has_dynamic_offset: false,
+                    min_binding_size: None,
+                },
+                count: None,
+            });
+        }
+        let bind_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("ppd"),
+            entries: &entries,
+        });
+        // group 1: the iteration kernels' dispatch sizes, bound where they are written
+        let dispatch = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("dispatch"),
+            size: 32,
+            usage: BufferUsages::STORAGE | BufferUsages::INDIRECT,
+            mapped_at_creation: false,
+        });
+        let dispatch_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("dispatch"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                ..entries[1]
+            }],
+        });
+        let dispatch_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("dispatch"),
+            layout: &dispatch_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: dispatch.as_entire_binding(),
+            }],
+        });
+        let buffers = [
+            &params_buffer,
+            &vertices,
+            &bonds,
+            &fans,
+            &membranes,
+            &positions,
+            &moves,
+            &velocities,
+            &kinematic_target,
+            &terms,
+            &delta,
+            &partials,
+            &control,
+            &stats,
+        ];
+        let bind_entries: Vec<wgpu::BindGroupEntry> = buffers
+            .iter()
+            .enumerate()
+            .map(|(k, b)| wgpu::BindGroupEntry {
+                binding: k as u32,
+                resource: b.as_entire_binding(),
+            })
+            .collect();
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("ppd"),
+            layout: &bind_layout,
+            entries: &bind_entries,
+        });
+        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("ppd"),
+            bind_group_layouts: &[Some(&bind_layout)],
+            immediate_size: 0,
+        });
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("ppd.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(include_str!("ppd.wgsl").into()),
+        });
+        let writer_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+            label: Some("ppd + dispatch"),
+            bind_group_layouts: &[Some(&bind_layout), Some(&dispatch_layout)],
+            immediate_size: 0,
+        });
+        let pipeline = |entry: &str| {
+            let writes_dispatch = entry == "begin_step" || entry == "check";
+            device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+                label: Some(entry),
+                layout: Some(if writes_dispatch {
+                    &writer_layout
+                } else {
+                    &pipeline_layout
+                }),
+                module: &module,
+                entry_point: Some(entry),
+                compilation_options: Default::default(),
+                cache: None,
+            })
+        };
+        let pipelines = Pipelines {
+            begin_step: pipeline("begin_step"),
+            predict: pipeline("predict"),
+            pass_a: pipeline("pass_a"),
+            pass_b: pipeline("pass_b"),
+            gather_force: pipeline("gather_force"),
+            pass_c: pipeline("pass_c"),
+            check: pipeline("check"),
+            pass_a_final: pipeline("pass_a_final"),
+            measure: pipeline("measure"),
+            finish: pipeline("finish"),
+            end_step: pipeline("end_step"),
+        };
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(format!("the GPU kernels did not build: {e}"));
+        }
+        let mut solver = GpuSolver {
+            ctx,
+            pipelines,
+            bind_group,
+            dispatch,
+            dispatch_group,
+            positions,
+            moves,
+            velocities,
+            terms,
+            delta,
+            kinematic_target,
+            control,
+            stats,
+            readback,
+            n,
+            workgroups,
+            max_iterations: params.max_iterations,
+            time_step: h,
+            initial_positions: initial.positions.clone(),
+            targets: Vec::new(),
+        };
+        solver.set_state(model, initial);
+        Ok(solver)
+    }
+
+    /// The adapter the kernels run on.
+    pub fn adapter(&self) -> String {
+        self.ctx.adapter()
+    }
+
+    /// Uploads positions and velocities (a resumed run's state).
+    pub fn set_state(&mut self, model: &Model, state: &State) {
+        let mut x = Vec::with_capacity(2 * self.n);
+        for p in &state.positions {
+            let (hi, lo) = layout::split(*p);
+            x.push(hi);
+            x.push(lo);
+        }
+        let v: Vec<[f32; 4]> = state
+            .velocities
+            .iter()
+            .map(|v| layout::vec4(*v, 0.0))
+            .collect();
+        let queue = &self.ctx.queue;
+        queue.write_buffer(&self.positions, 0, bytemuck::cast_slice(&x));
+        queue.write_buffer(&self.velocities, 0, bytemuck::cast_slice(&v));
+        let _ = model;
+    }
+
+    /// Uploads the kinematic vertices' positions at `t` where they changed since the last
+    /// upload.
+    fn upload_targets(&mut self, model: &Model, t: Real) {
+        let mut targets = vec![[0f32; 4]; 2 * self.n];
+        for (v, target) in model.kinematic_targets(&self.initial_positions, t) {
+            (targets[2 * v], targets[2 * v + 1]) = layout::split(target);
+        }
+        if targets != self.targets {
+            let queue = &self.ctx.queue;
+            queue.write_buffer(&self.kinematic_target, 0, bytemuck::cast_slice(&targets));
+            self.targets = targets;
+        }
+    }
+
+    /// Advances `state` by `steps` steps on the device and reads the result back once: the
+    /// positions, velocities and time of `state`, and each step's report.
+    pub fn advance(
+        &mut self,
+        model: &Model,
+        state: &mut State,
+        steps: usize,
+    ) -> Result<Vec<StepReport>, String> {
+        let mut reports = Vec::with_capacity(steps);
+        let mut left = steps;
+        while left > 0 {
+            let batch = left.min(MAX_BATCH);
+            reports.extend(self.batch(model, state, batch)?);
+            left -= batch;
+        }
+        Ok(reports)
+    }
+
+    fn batch(
+        &mut self,
+        model: &Model,
+        state: &mut State,
+        steps: usize,
+    ) -> Result<Vec<StepReport>, String> {
+        let clock = Instant::now();
+        let queue = &self.ctx.queue;
+        queue.write_buffer(&self.control, 0, bytemuck::bytes_of(&Control::default()));
+        let h = self.time_step;
+        for _ in 0..steps {
+            let t1 = state.time + h;
+            self.upload_targets(model, t1);
+            let (device, queue) = (&self.ctx.device, &self.ctx.queue);
+            let mut encoder = device.create_command_encoder(&Default::default());
+            self.record_step(&mut encoder);
+            queue.submit([encoder.finish()]);
+            state.time = t1;
+        }
+        let (device, queue) = (&self.ctx.device, &self.ctx.queue);
+        let v4 = 16u64;
+        let n = self.n as u64;
+        let stat_bytes = std::mem::size_of::<StepStat>() as u64;
+        let mut encoder = device.create_command_encoder(&Default::default());
+        encoder.copy_buffer_to_buffer(&self.positions, 0, &self.readback, 0, 2 * n * v4);
+        encoder.copy_buffer_to_buffer(&self.velocities, 0, &self.readback, 2 * n * v4, n * v4);
+        encoder.copy_buffer_to_buffer(
+            &self.stats,
+            0,
+            &self.readback,
+            3 * n * v4,
+            steps as u64 * stat_bytes,
+        );
+        queue.submit([encoder.finish()]);
+        let size = 3 * n * v4 + steps as u64 * stat_bytes;
+        let data = read_back(device, &self.readback, size)?;
+        let stats: Vec<StepStat>;
+        {
+            let floats: &[[f32; 4]] = bytemuck::cast_slice(&data[..(3 * n * v4) as usize]);
+            for (j, p) in state.positions.iter_mut().enumerate() {
+                let (hi, lo) = (floats[2 * j], floats[2 * j + 1]);
+                *p = Vec3::new(hi[0] as Real, hi[1] as Real, hi[2] as Real)
+                    + Vec3::new(lo[0] as Real, lo[1] as Real, lo[2] as Real);
+            }
+            for (j, v) in state.velocities.iter_mut().enumerate() {
+                let q = floats[2 * self.n + j];
+                *v = Vec3::new(q[0] as Real, q[1] as Real, q[2] as Real);
+            }
+            stats = bytemuck::cast_slice(&data[(3 * n * v4) as usize..]).to_vec();
+        }
+        let seconds = clock.elapsed().as_secs_f64() / steps as Real;
+        let mut reports = Vec::with_capacity(steps);
+        for (k, s) in stats.iter().enumerate() {
+            if s.diverged != 0 {
+                return Err(format!(
+                    "step {} of {steps} on the GPU diverged (a non-finite force or move)",
+                    k + 1
+                ));
+            }
+            reports.push(StepReport {
+                iterations: s.iterations as usize,
+                residual: s.moved as Real,
+                force_residual: s.worst as Real,
+                mean_force_residual: s.mean as Real,
+                at_cap: s.at_cap != 0,
+                timings: StepTimings {
+                    global: seconds,
+                    ..Default::default()
+                },
+                ..Default::default()
+            });
+        }
+        Ok(reports)
+    }
+
+    /// Pass A and pass B at positions `y` with the predictor `predicted` (the kernel tests and
+    /// diagnostics): every vertex's pass A terms, and pass B's `Δ = D⁻¹ r` with `Δ·r`. Leaves
+    /// the solver at `y` (velocities unchanged).
+    pub fn probe(
+        &mut self,
+        y: &[Vec3],
+        predicted: &[Vec3],
+    ) -> Result<(Vec<Terms>, Vec<[f32; 4]>), String> {
+        let mut x = Vec::with_capacity(2 * self.n);
+        let mut moves = Vec::with_capacity(2 * self.n);
+        for (p, q) in y.iter().zip(predicted) {
+            let (hi, lo) = layout::split(*p);
+            x.push(hi);
+            x.push(lo);
+            moves.push([0.0; 4]);
+            moves.push(layout::vec4(*q - *p, 0.0));
+        }
+        let (device, queue) = (&self.ctx.device, &self.ctx.queue);
+        queue.write_buffer(&self.positions, 0, bytemuck::cast_slice(&x));
+        queue.write_buffer(&self.moves, 0, bytemuck::cast_slice(&moves));
+        queue.write_buffer(&self.control, 0, bytemuck::bytes_of(&Control::default()));
+        let n = self.n as u64;
+        let terms_bytes = n * TERMS_BYTES;
+        let probe = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("probe"),
+            size: terms_bytes + n * 16,
+            usage: BufferUsages::MAP_READ | BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let mut encoder = device.create_command_encoder(&Default::default());
+        {
+            let mut pass = encoder.begin_compute_pass(&Default::default());
+            pass.set_bind_group(0, &self.bind_group, &[]);
+            for pipeline in [&self.pipelines.pass_a_final, &self.pipelines.pass_b] {
+                pass.set_pipeline(pipeline);
+                pass.dispatch_workgroups(self.workgroups, 1, 1);
+            }
+        }
+        encoder.copy_buffer_to_buffer(&self.terms, 0, &probe, 0, terms_bytes);
+        encoder.copy_buffer_to_buffer(&self.delta, 0, &probe, terms_bytes, n * 16);
+        queue.submit([encoder.finish()]);
+        let data = read_back(device, &probe, terms_bytes + n * 16)?;
+        let terms = bytemuck::cast_slice(&data[..terms_bytes as usize]).to_vec();
+        let delta = bytemuck::cast_slice(&data[terms_bytes as usize..]).to_vec();
+        Ok((terms, delta))
+    }
+
+    /// One whole step's kernels (module docs).
+    fn record_step(&self, encoder: &mut wgpu::CommandEncoder) {
+        let p = &self.pipelines;
+        let mut pass = encoder.begin_compute_pass(&Default::default());
+        pass.set_bind_group(0, &self.bind_group, &[]);
+        pass.set_bind_group(1, &self.dispatch_group, &[]);
+        let wg = self.workgroups;
+        let (per_vertex, single) = (0, 16); // offsets of the dispatch sizes
+        pass.set_pipeline(&p.begin_step);
+        pass.dispatch_workgroups(1, 1, 1);
+        pass.set_pipeline(&p.predict);
+        pass.dispatch_workgroups(wg, 1, 1);
+        for _ in 0..self.max_iterations {
+            // sized by `check`: nothing once the step has stopped
+            for (pipeline, at) in [
+                (&p.pass_a, per_vertex),
+                (&p.pass_b, per_vertex),
+                (&p.gather_force, single),
+                (&p.pass_c, per_vertex),
+            ] {
+                pass.set_pipeline(pipeline);
+                pass.dispatch_workgroups_indirect(&self.dispatch, at);
+            }
+            pass.set_pipeline(&p.check);
+            pass.dispatch_workgroups(1, 1, 1);
+        }
+        for (pipeline, groups) in [
+            (&p.pass_a_final, wg),
+            (&p.measure, wg),
+            (&p.finish, 1),
+            (&p.end_step, wg),
+        ] {
+            pass.set_pipeline(pipeline);
+            pass.dispatch_workgroups(groups, 1, 1);
+        }
+    }
+}
