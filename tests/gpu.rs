@@ -126,9 +126,9 @@ fn mat(m: &[[f32; 4]; 3]) -> pericloth::math::Mat3 {
     pericloth::math::Mat3::from_cols(col(m[0]), col(m[1]), col(m[2]))
 }
 
-/// Pass A (deformation gradient, SVD, split stresses, bending and hourglass terms) and pass B
-/// (the gathered residual and block, `Δ = D⁻¹ r`) against their CPU twins at random states,
-/// for every law, to f32 accuracy.
+/// Pass A (deformation gradient, SVD, split stresses, bending and hourglass terms), pass B
+/// (the gathered residual and block, `Δ = D⁻¹ r`) and the energy (`W_i`, the potential's
+/// terms) against their CPU twins at random states, for every law, to f32 accuracy.
 #[test]
 fn pass_a_and_pass_b_match_their_cpu_twins() {
     use pericloth::math::Sym3;
@@ -161,7 +161,8 @@ fn pass_a_and_pass_b_match_their_cpu_twins() {
             .iter()
             .map(|p| *p + Vec3::new(lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)) * 1e-3)
             .collect();
-        let (terms, delta) = gpu.probe(&y, &predicted).unwrap();
+        let probe = gpu.probe(&y, &predicted).unwrap();
+        let (terms, delta) = (&probe.terms, &probe.delta);
         let cpu: Vec<(kernels::NeighborTerms, Sym3)> = (0..model.vertex_count())
             .map(|i| kernels::gather_terms(&model, &y, i))
             .collect();
@@ -190,7 +191,7 @@ fn pass_a_and_pass_b_match_their_cpu_twins() {
         let mut block = Vec::new();
         let mut normal = Vec::new();
         let mut own = Vec::new();
-        for ((c, b), g) in cpu.iter().zip(&terms) {
+        for ((c, b), g) in cpu.iter().zip(terms) {
             bond_matrix.extend(entries(c.bond_matrix, mat(&g.bond_matrix)));
             residual_block.extend(entries(c.residual_block.to_mat3(), mat(&g.residual_block)));
             block.extend(entries(b.to_mat3(), mat(&g.block)));
@@ -224,6 +225,19 @@ fn pass_a_and_pass_b_match_their_cpu_twins() {
         }
         check("Δ = D⁻¹ r", steps);
         check("Δ·r", numerators);
+        // the incremental potential's per-vertex terms (ppd-chebyshev's energy check)
+        let potential: Vec<(Real, Real)> = (0..model.vertex_count())
+            .map(|i| {
+                let w = kernels::vertex_terms(&model, &y, i).energy;
+                let inertia = if model.kinematic[i] {
+                    0.0
+                } else {
+                    0.5 * model.masses[i] * (y[i] - predicted[i]).length_squared()
+                };
+                (inertia + h2 * w, probe.potential[i] as Real)
+            })
+            .collect();
+        check("½ m ‖y − ỹ‖² + h² W_i", potential);
         ctx = Some(context().unwrap());
     }
 }
@@ -366,4 +380,66 @@ fn moving_handles_step_as_on_the_cpu() {
     let dx = largest_difference(&cpu_state.positions, &gpu_state.positions);
     assert!(dx < 1e-4, "positions differ by {dx} m after 30 steps");
     eprintln!("twisting cylinder: moved {moved:.3e} m, |Δx| ≤ {dx:.2e} m after 30 steps");
+}
+
+/// `ppd-chebyshev` on both backends, 50 steps of 24 iterations of a stiff cloth (s₀ = 5000)
+/// with an aggressive ρ = 0.995 from the first iteration: the energy checks roll back in the
+/// same steps on both, and the positions agree within 1e-4 m (8e-8 m measured on llvmpipe).
+#[test]
+fn chebyshev_steps_as_on_the_cpu() {
+    let Some(ctx) = context() else { return };
+    let (model, initial, params) = scene(
+        "hanging-cloth",
+        &[
+            "solver.method=ppd-chebyshev",
+            "solver.force_tolerance=0",
+            "solver.max_iterations=24",
+            "membrane.material.s0=5000",
+            "solver.chebyshev_delay=0",
+            "solver.chebyshev_rho=0.995",
+            "solver.contact.enabled=false",
+        ],
+    );
+    let mut cpu_state = initial.clone();
+    let mut cpu = Solver::new(&model, params, &initial);
+    let mut gpu_state = initial.clone();
+    let mut gpu = GpuSolver::new(ctx, &model, &params, &initial).unwrap();
+    let mut cpu_rollbacks = Vec::new();
+    for _ in 0..50 {
+        cpu.step(&model, &mut cpu_state).unwrap();
+        cpu_rollbacks.push(cpu.rollbacks());
+    }
+    gpu.advance(&model, &mut gpu_state, 50).unwrap();
+    let rollbacks: usize = cpu_rollbacks.iter().sum();
+    let gpu_rollbacks: usize = gpu.rollbacks().iter().sum();
+    // the energy checks decide alike: the same rollbacks in the same steps
+    assert_eq!(
+        cpu_rollbacks,
+        gpu.rollbacks(),
+        "rollbacks per step, CPU and GPU"
+    );
+    assert!(
+        rollbacks > 0,
+        "no rollback: the check's rejection is not exercised"
+    );
+    let dx = largest_difference(&cpu_state.positions, &gpu_state.positions);
+    // the plain iteration's result, to show that the acceleration acted
+    let (mut plain_state, mut plain) = (initial.clone(), {
+        let mut p = params;
+        p.method = pericloth::solver::SolverMethod::Ppd;
+        Solver::new(&model, p, &initial)
+    });
+    for _ in 0..50 {
+        plain.step(&model, &mut plain_state).unwrap();
+    }
+    let accelerated = largest_difference(&plain_state.positions, &cpu_state.positions);
+    eprintln!(
+        "ppd-chebyshev: |Δx| ≤ {dx:.2e} m (GPU vs CPU), {accelerated:.2e} m from plain ppd, \
+         {rollbacks} CPU rollbacks, {gpu_rollbacks} GPU"
+    );
+    assert!(
+        accelerated > 1e-5,
+        "Chebyshev changed nothing ({accelerated} m)"
+    );
+    assert!(dx < 1e-4, "positions differ by {dx} m after 50 steps");
 }

@@ -18,7 +18,7 @@ pub enum Backend {
 }
 
 /// The methods the GPU backend has.
-pub const GPU_METHODS: &[SolverMethod] = &[SolverMethod::Ppd];
+pub const GPU_METHODS: &[SolverMethod] = &[SolverMethod::Ppd, SolverMethod::PpdChebyshev];
 
 impl Backend {
     /// Its name in scene files and on the command line.
@@ -54,15 +54,11 @@ impl std::fmt::Display for Backend {
 pub fn supported(model: &Model, params: &SolverParams) -> Result<(), String> {
     let mut missing = Vec::new();
     if !GPU_METHODS.contains(&params.method) {
-        let names: Vec<String> = GPU_METHODS.iter().map(|m| format!("{m:?}")).collect();
+        let names: Vec<String> = GPU_METHODS.iter().map(|m| format!("\"{m}\"")).collect();
         missing.push(format!(
-            "solver.method = {:?} (the GPU has {})",
-            method_name(params.method),
-            names
-                .iter()
-                .map(|n| format!("\"{}\"", kebab(n)))
-                .collect::<Vec<_>>()
-                .join(", ")
+            "solver.method = \"{}\" (the GPU has {})",
+            params.method,
+            names.join(", ")
         ));
     }
     if params.jacobi_sweeps != 1 {
@@ -88,22 +84,6 @@ pub fn supported(model: &Model, params: &SolverParams) -> Result<(), String> {
             missing.join(", ")
         ))
     }
-}
-
-fn method_name(m: SolverMethod) -> String {
-    kebab(&format!("{m:?}"))
-}
-
-/// `PpdChebyshev` → `ppd-chebyshev`.
-fn kebab(camel: &str) -> String {
-    let mut out = String::new();
-    for (k, c) in camel.chars().enumerate() {
-        if c.is_uppercase() && k > 0 {
-            out.push('-');
-        }
-        out.extend(c.to_lowercase());
-    }
-    out
 }
 
 #[cfg(test)]

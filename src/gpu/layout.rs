@@ -49,7 +49,10 @@ pub struct Params {
     pub tolerance: f32,
     pub gravity: [f32; 4],
     pub free_count: f32,
-    pub pad: [f32; 3],
+    /// 0: `ppd`, 1: `ppd-chebyshev`.
+    pub method: u32,
+    pub chebyshev_delay: u32,
+    pub chebyshev_rho: f32,
 }
 
 /// `Control` of `ppd.wgsl`.
@@ -62,7 +65,15 @@ pub struct Control {
     pub diverged: u32,
     pub force: f32,
     pub moved: f32,
-    pub pad: [f32; 2],
+    pub omega: f32,
+    pub rho: f32,
+    pub count: u32,
+    pub since_check: u32,
+    pub has_older: u32,
+    pub rollbacks: u32,
+    pub energy_due: u32,
+    pub accept: u32,
+    pub pad: [u32; 2],
 }
 
 /// `StepStat` of `ppd.wgsl`: one step's outcome.
@@ -72,7 +83,7 @@ pub struct StepStat {
     pub iterations: u32,
     pub at_cap: u32,
     pub diverged: u32,
-    pub pad: u32,
+    pub rollbacks: u32,
     pub worst: f32,
     pub mean: f32,
     pub moved: f32,

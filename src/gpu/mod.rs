@@ -9,7 +9,8 @@
 //!   plain-data arrays in f32), `solver` (`GpuSolver`: the step), `ppd.wgsl` (the kernels, each
 //!   the twin of a CPU kernel in `solver::kernels` and `math::svd`).
 //! - What the GPU runs today: the paper's iteration `ppd` (one Jacobi sweep, with or without the
-//!   step length) on membranes with pins and scripted handles, loads and gravity. Obstacles,
+//!   step length) and `ppd-chebyshev` (its energy check on per-vertex differences from the
+//!   checkpoint, within f32's rounding) on membranes with pins and scripted handles, loads and gravity. Obstacles,
 //!   self-contact, attachments, strain limits and the other methods are CPU-only for now:
 //!   [`supported`] names what a scene asks for that the GPU does not have.
 
@@ -28,5 +29,5 @@ pub use context::{AdapterChoice, GpuContext};
 #[cfg(feature = "gpu")]
 pub use layout::Terms;
 #[cfg(feature = "gpu")]
-pub use solver::GpuSolver;
+pub use solver::{GpuSolver, Probe};
 pub use stepper::Stepper;

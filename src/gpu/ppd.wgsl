@@ -22,9 +22,10 @@ struct Params {
     tolerance: f32,
     gravity: vec4<f32>,
     free_count: f32,
-    pad0: f32,
-    pad1: f32,
-    pad2: f32,
+    // 0: ppd, 1: ppd-chebyshev
+    method: u32,
+    chebyshev_delay: u32,
+    chebyshev_rho: f32,
 }
 
 struct VertexConst {
@@ -72,15 +73,26 @@ struct Control {
     diverged: u32,
     force: f32,
     moved: f32,
-    pad0: f32,
-    pad1: f32,
+    // Chebyshev (`method::Acceleration`): ω, ρ, the iterations since the sequence (re)started,
+    // since the last energy check, whether yᵏ⁻¹ is there, the rollbacks, whether this
+    // iteration checks the energy and whether the check accepted the iterate
+    omega: f32,
+    rho: f32,
+    count: u32,
+    since_check: u32,
+    has_older: u32,
+    rollbacks: u32,
+    energy_due: u32,
+    accept: u32,
+    pad0: u32,
+    pad1: u32,
 }
 
 struct StepStat {
     iterations: u32,
     at_cap: u32,
     diverged: u32,
-    pad: u32,
+    rollbacks: u32,
     worst: f32,
     mean: f32,
     moved: f32,
@@ -90,6 +102,12 @@ struct StepStat {
 const NO_VERTEX: u32 = 0xffffffffu;
 const STANDARD_GRAVITY: f32 = 9.81;
 const WG: u32 = 64u;
+// `method::CHECK_INTERVAL`: iterations between two energy checks of ppd-chebyshev.
+const CHECK_INTERVAL: u32 = 8u;
+// A rise of the potential within this share of the magnitudes summed into it is no rise (f32's
+// counterpart of the CPU's 1e-12: the check compares per-vertex differences from the
+// checkpoint, each rounded to ~1e-7 of its terms).
+const ENERGY_SLACK: f32 = 1e-5;
 // Off-diagonal entries of FᵀF below this fraction of its trace are zero (f32's share of
 // `svd::OFF_DIAGONAL_TOLERANCE`: its eigenvalues then err by its square).
 const SVD_TOLERANCE: f32 = 1e-7;
@@ -116,12 +134,17 @@ const MAX_SWEEPS: u32 = 12u;
 @group(0) @binding(11) var<storage, read_write> partials: array<vec4<f32>>;
 @group(0) @binding(12) var<storage, read_write> control: Control;
 @group(0) @binding(13) var<storage, read_write> stats: array<StepStat>;
+// ppd-chebyshev, per vertex: 4i: yᵏ (as d, before this iteration's update), 4i + 1: yᵏ⁻¹,
+// 4i + 2: the checkpoint, 4i + 3: (its potential term now, at the checkpoint)
+@group(0) @binding(14) var<storage, read_write> accel: array<vec4<f32>>;
 
 // The indirect dispatch sizes of the iteration's kernels (entry 0: the per-vertex kernels,
-// entry 1: the one-workgroup reduction), zero once the step has stopped: the iterations after
-// the stop then cost the GPU nothing. Bound only where written (`begin_step`, `check`), as a
-// buffer may not be read as dispatch sizes where it is bound for writing.
-@group(1) @binding(0) var<storage, read_write> dispatch: array<vec4<u32>, 2>;
+// entry 1: the one-workgroup reductions, entries 2 and 3: the same for ppd-chebyshev's energy
+// check, zero in the iterations without one), zero once the step has stopped: the iterations
+// after the stop then cost the GPU nothing. Bound only where written (`begin_step`,
+// `chebyshev_weight`, `check`), as a buffer may not be read as dispatch sizes where it is
+// bound for writing.
+@group(1) @binding(0) var<storage, read_write> dispatch: array<vec4<u32>, 4>;
 
 var<workgroup> wg_done: u32;
 var<workgroup> wg_a: array<vec4<f32>, 256>;
@@ -366,7 +389,19 @@ fn principal_stiffness(m: Membrane, s: vec3<f32>) -> vec3<f32> {
 
 // ---- pass A (kernels::evaluate without energy or Hessian data) --------------------------
 
-fn vertex_terms(i: u32) -> Terms {
+// What pass A sums over the 1-ring before the SVD (the first half of `kernels::evaluate`).
+struct Deformation {
+    m_bonds: mat3x3<f32>,
+    s: mat3x3<f32>,
+    e_sum: vec3<f32>,
+    fan_difference: vec3<f32>,
+    normal: vec3<f32>,
+    has_normal: bool,
+    inv_normal_length: f32,
+    f: mat3x3<f32>,
+}
+
+fn deformation(i: u32) -> Deformation {
     let c = vertices[i];
     var m_bonds = mat3x3<f32>(vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0));
     var s = mat3x3<f32>(vec3<f32>(0.0), vec3<f32>(0.0), vec3<f32>(0.0));
@@ -406,10 +441,26 @@ fn vertex_terms(i: u32) -> Terms {
         }
     }
     let m = m_bonds + outer(normal, rest_normal * w_perp);
-    let f = m * kinv;
+    return Deformation(
+        m_bonds, s, e_sum, fan_difference, normal, has_normal, inv_normal_length, m * kinv,
+    );
+}
 
+fn vertex_terms(i: u32) -> Terms {
+    let c = vertices[i];
+    let g = deformation(i);
+    let m_bonds = g.m_bonds;
+    let s = g.s;
+    let e_sum = g.e_sum;
+    let fan_difference = g.fan_difference;
+    let normal = g.normal;
+    let has_normal = g.has_normal;
+    let inv_normal_length = g.inv_normal_length;
+    let rest_normal = c.rest_normal.xyz;
+    let kinv = c.kinv;
+    let w_perp = c.rest_normal.w;
     let mc = membranes[c.flags.x];
-    let svd = svd3(f);
+    let svd = svd3(g.f);
     let clamped = clamp(svd.sigma, vec3<f32>(mc.values.z), vec3<f32>(mc.values.w));
     let split = split_stress(mc, clamped);
     let p_hat = split.plus + split.minus;
@@ -454,6 +505,70 @@ fn vertex_terms(i: u32) -> Terms {
     );
 }
 
+// ---- energy (kernels::evaluate's W_i, material::*::energy_density) ----------------------
+
+fn a_n(x: f32, n: i32) -> f32 {
+    let nf = f32(n);
+    return ((power(x, n + 1) - 1.0) / (nf + 1.0) + (power(x, 1 - n) - 1.0) / (nf - 1.0)) / nf;
+}
+
+fn energy_density(m: Membrane, s: vec3<f32>) -> f32 {
+    let s0 = m.values.x;
+    let s1 = m.values.y;
+    switch m.kind.x {
+        case 0: {
+            let j = s.x * s.y * s.z;
+            return s0 * (dot(s, s) - 3.0 - log(j * j)) + s1 * (j - 1.0) * (j - 1.0);
+        }
+        case 1: {
+            let n = m.kind.y;
+            return s0 * (a_n(s.x, n) + a_n(s.y, n) + a_n(s.z, n));
+        }
+        default: {
+            let e = (s * s - vec3<f32>(1.0)) * 0.5;
+            let t = e.x + e.y + e.z;
+            return s0 * dot(e, e) + 0.5 * s1 * t * t;
+        }
+    }
+}
+
+// W_i: the stretching energy with the clamp's first-order continuation, and the bending and
+// hourglass measure Σ ω r̃ᵀ W̄ r̃
+fn vertex_energy(i: u32) -> f32 {
+    let c = vertices[i];
+    let g = deformation(i);
+    let mc = membranes[c.flags.x];
+    let svd = svd3(g.f);
+    let clamped = clamp(svd.sigma, vec3<f32>(mc.values.z), vec3<f32>(mc.values.w));
+    let split = split_stress(mc, clamped);
+    let p_hat = split.plus + split.minus;
+    var energy = c.load.w * (energy_density(mc, clamped) + dot(p_hat, svd.sigma - clamped));
+    let beta = c.scalars.y;
+    let gamma = c.scalars.z;
+    if (beta > 0.0 || gamma > 0.0) {
+        let finv = cols_scaled(svd.v, 1.0 / clamped) * transpose(svd.u);
+        let n = c.rest_normal.xyz;
+        for (var k = c.ranges.x; k < c.ranges.y; k++) {
+            let b = bonds[k];
+            let r = finv * diff(i, b.other.x) - b.rest.xyz;
+            let rn = dot(r, n);
+            // r̃ᵀ W̄ r̃ = γ |r̃|² + (β − γ)(n̄·r̃)²
+            energy += b.rest.w * (gamma * dot(r, r) + (beta - gamma) * rn * rn);
+        }
+    }
+    return energy;
+}
+
+// Vertex i's share of the incremental potential `G = Σ ½ m ‖y − ỹ‖² + h² Σ W_i`
+fn potential_term(i: u32) -> f32 {
+    var inertia = 0.0;
+    if (vertices[i].flags.y == 0u) {
+        let r = moves[2u * i].xyz - moves[2u * i + 1u].xyz;
+        inertia = 0.5 * vertices[i].scalars.x * dot(r, r);
+    }
+    return inertia + params.h2 * vertex_energy(i);
+}
+
 // ---- pass B (gather_gradient, residual_and_block, relative_residual) --------------------
 
 struct PassB {
@@ -495,14 +610,24 @@ fn pass_b_at(j: u32) -> PassB {
 
 // ---- reductions --------------------------------------------------------------------------
 
+// (max, max, sum, max) of two partials, or with `sums` the sum of each
+fn combine(a: vec4<f32>, b: vec4<f32>, sums: bool) -> vec4<f32> {
+    if (sums) {
+        return a + b;
+    }
+    return vec4<f32>(max(a.x, b.x), max(a.y, b.y), a.z + b.z, max(a.w, b.w));
+}
+
 // wg_a[lid] holds this thread's (max, max, sum, non-finite); reduced into partials[group]
 fn reduce_workgroup(lid: u32, group: u32) {
+    reduce_workgroup_with(lid, group, false);
+}
+
+fn reduce_workgroup_with(lid: u32, group: u32, sums: bool) {
     workgroupBarrier();
     for (var width = WG / 2u; width > 0u; width = width / 2u) {
         if (lid < width) {
-            let a = wg_a[lid];
-            let b = wg_a[lid + width];
-            wg_a[lid] = vec4<f32>(max(a.x, b.x), max(a.y, b.y), a.z + b.z, max(a.w, b.w));
+            wg_a[lid] = combine(wg_a[lid], wg_a[lid + width], sums);
         }
         workgroupBarrier();
     }
@@ -520,18 +645,19 @@ fn load_done(lid: u32) -> u32 {
 
 // all partials reduced in a fixed order by one workgroup of 256 threads
 fn reduce_partials(lid: u32) -> vec4<f32> {
+    return reduce_partials_with(lid, false);
+}
+
+fn reduce_partials_with(lid: u32, sums: bool) -> vec4<f32> {
     var acc = vec4<f32>(0.0);
     for (var g = lid; g < params.workgroups; g += 256u) {
-        let p = partials[g];
-        acc = vec4<f32>(max(acc.x, p.x), max(acc.y, p.y), acc.z + p.z, max(acc.w, p.w));
+        acc = combine(acc, partials[g], sums);
     }
     wg_a[lid] = acc;
     workgroupBarrier();
     for (var width = 128u; width > 0u; width = width / 2u) {
         if (lid < width) {
-            let a = wg_a[lid];
-            let b = wg_a[lid + width];
-            wg_a[lid] = vec4<f32>(max(a.x, b.x), max(a.y, b.y), a.z + b.z, max(a.w, b.w));
+            wg_a[lid] = combine(wg_a[lid], wg_a[lid + width], sums);
         }
         workgroupBarrier();
     }
@@ -549,10 +675,33 @@ fn bad(x: f32) -> f32 {
 fn begin_step() {
     dispatch[0] = vec4<u32>(params.workgroups, 1u, 1u, 0u);
     dispatch[1] = vec4<u32>(1u, 1u, 1u, 0u);
+    dispatch[2] = vec4<u32>(0u, 1u, 1u, 0u);
+    dispatch[3] = vec4<u32>(0u, 1u, 1u, 0u);
     control.done = 0u;
     control.iterations = 0u;
     control.force = 0.0;
     control.moved = 0.0;
+    // Acceleration::begin_step
+    control.omega = 1.0;
+    control.rho = params.chebyshev_rho;
+    control.count = 0u;
+    control.since_check = 0u;
+    control.has_older = 0u;
+    control.rollbacks = 0u;
+    control.energy_due = 0u;
+    control.accept = 0u;
+}
+
+// ppd-chebyshev's step start: the checkpoint is y⁰, with its potential terms.
+@compute @workgroup_size(64)
+fn begin_chebyshev(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
+    if (i >= params.n) {
+        return;
+    }
+    accel[4u * i + 2u] = moves[2u * i];
+    let e = potential_term(i);
+    accel[4u * i + 3u] = vec4<f32>(e, e, 0.0, 0.0);
 }
 
 // Predictor ỹ = x + v h + (g + f/m) h² (kinematic vertices: their prescribed position), and
@@ -632,6 +781,9 @@ fn pass_c(
     let j = gid.x;
     var moved = 0.0;
     var non_finite = 0.0;
+    if (j < params.n && params.method == 1u) {
+        accel[4u * j] = moves[2u * j]; // yᵏ, before the update
+    }
     if (j < params.n && vertices[j].flags.y == 0u) {
         let c = vertices[j];
         let dj = delta[j];
@@ -691,12 +843,125 @@ fn check(@builtin(local_invocation_index) lid: u32) {
         if (total.w > 0.0) {
             control.diverged = 1u;
         }
+        control.has_older = 1u;
         if (control.diverged != 0u || control.force <= params.force_tolerance || total.y < params.tolerance) {
             control.done = select(1u, 2u, control.diverged == 0u);
-            dispatch[0] = vec4<u32>(0u, 1u, 1u, 0u);
-            dispatch[1] = vec4<u32>(0u, 1u, 1u, 0u);
+            for (var k = 0u; k < 4u; k++) {
+                dispatch[k] = vec4<u32>(0u, 1u, 1u, 0u);
+            }
         }
     }
+}
+
+// ---- ppd-chebyshev (Solver::chebyshev_or_descent_iteration, Acceleration::next_omega,
+// Solver::energy_check), after pass C's plain update ŷᵏ⁺¹ --------------------------------
+
+// ω of the iteration, and whether it checks the energy (the sizes of its kernels).
+@compute @workgroup_size(1)
+fn chebyshev_weight() {
+    if (control.done != 0u) {
+        return;
+    }
+    let k = control.count;
+    control.count = k + 1u;
+    let rho2 = control.rho * control.rho;
+    if (k < params.chebyshev_delay) {
+        control.omega = 1.0;
+    } else if (k == params.chebyshev_delay) {
+        control.omega = 2.0 / (2.0 - rho2);
+    } else {
+        control.omega = 4.0 / (4.0 - rho2 * control.omega);
+    }
+    control.since_check = control.since_check + 1u;
+    let due = control.since_check >= CHECK_INTERVAL;
+    if (due) {
+        control.since_check = 0u;
+    }
+    control.energy_due = select(0u, 1u, due);
+    dispatch[2] = vec4<u32>(select(0u, params.workgroups, due), 1u, 1u, 0u);
+    dispatch[3] = vec4<u32>(select(0u, 1u, due), 1u, 1u, 0u);
+}
+
+// yᵏ⁺¹ = ω (ŷᵏ⁺¹ − yᵏ⁻¹) + yᵏ⁻¹
+@compute @workgroup_size(64)
+fn chebyshev_apply(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let j = gid.x;
+    if (j >= params.n || control.omega == 1.0 || control.has_older == 0u) {
+        return;
+    }
+    let older = accel[4u * j + 1u].xyz;
+    moves[2u * j] = vec4<f32>(older + (moves[2u * j].xyz - older) * control.omega, 0.0);
+}
+
+// The energy check: each vertex's potential term now against the checkpoint's (partials:
+// z = Σ change, w = Σ magnitudes).
+@compute @workgroup_size(64)
+fn energy_change(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+    @builtin(workgroup_id) group: vec3<u32>,
+) {
+    let j = gid.x;
+    var change = vec4<f32>(0.0);
+    if (j < params.n) {
+        let e = potential_term(j);
+        let e_cp = accel[4u * j + 3u].y;
+        accel[4u * j + 3u] = vec4<f32>(e, e_cp, 0.0, 0.0);
+        change = vec4<f32>(0.0, 0.0, e - e_cp, abs(e) + abs(e_cp));
+    }
+    wg_a[lid] = change;
+    reduce_workgroup_with(lid, group.x, true);
+}
+
+// Accept the iterate as the checkpoint if G did not rise (beyond f32's rounding), else roll
+// back to the checkpoint with ρ reduced and the sequence restarted.
+@compute @workgroup_size(256)
+fn energy_decide(@builtin(local_invocation_index) lid: u32) {
+    let total = reduce_partials_with(lid, true);
+    if (lid == 0u) {
+        if (total.z <= ENERGY_SLACK * total.w) {
+            control.accept = 1u;
+        } else {
+            control.accept = 0u;
+            control.rollbacks = control.rollbacks + 1u;
+            control.count = 0u;
+            control.rho = control.rho * 0.9;
+        }
+    }
+}
+
+@compute @workgroup_size(64)
+fn energy_commit(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let j = gid.x;
+    if (j >= params.n) {
+        return;
+    }
+    if (control.accept != 0u) {
+        accel[4u * j + 2u] = moves[2u * j];
+        let e = accel[4u * j + 3u].x;
+        accel[4u * j + 3u] = vec4<f32>(e, e, 0.0, 0.0);
+    } else {
+        moves[2u * j] = accel[4u * j + 2u];
+    }
+}
+
+// The iteration's move from yᵏ (partials, y), and yᵏ becomes yᵏ⁻¹.
+@compute @workgroup_size(64)
+fn chebyshev_finish(
+    @builtin(global_invocation_id) gid: vec3<u32>,
+    @builtin(local_invocation_index) lid: u32,
+    @builtin(workgroup_id) group: vec3<u32>,
+) {
+    let j = gid.x;
+    var moved = 0.0;
+    if (j < params.n) {
+        let before = accel[4u * j];
+        moved = length(moves[2u * j].xyz - before.xyz);
+        accel[4u * j + 1u] = before;
+    }
+    let non_finite = bad(moved);
+    wg_a[lid] = vec4<f32>(0.0, select(moved, 0.0, non_finite != 0.0), 0.0, non_finite);
+    reduce_workgroup(lid, group.x);
 }
 
 // The step's force residual at its final iterate (pass B's measure, no update).
@@ -726,7 +991,7 @@ fn finish(@builtin(local_invocation_index) lid: u32) {
         // done = 2: stopped by the tolerance (1: diverged, 0: the cap)
         s.at_cap = select(1u, 0u, control.done == 2u);
         s.diverged = select(0u, 1u, control.diverged != 0u || total.w > 0.0);
-        s.pad = 0u;
+        s.rollbacks = control.rollbacks;
         s.worst = total.x;
         s.mean = total.z / params.free_count;
         s.moved = control.moved;

@@ -1,8 +1,11 @@
-//! `GpuSolver`: `ppd`'s step on the device (module docs of [`super`], kernels in `ppd.wgsl`).
+//! `GpuSolver`: `ppd`'s (and `ppd-chebyshev`'s) step on the device (module docs of [`super`], kernels in `ppd.wgsl`).
 //!
 //! A step is one compute pass: `begin_step`, `predict`, then `max_iterations` times pass A,
 //! pass B, `gather_force` (the iteration's force residual), pass C and `check` (the stop, as
 //! `Solver::step` judges it: the force tolerance or the move tolerance), then pass A and
+//! (`ppd-chebyshev`: after pass C, `chebyshev_weight`, `chebyshev_apply`, the energy check
+//! every 8 iterations — `energy_change`, `energy_decide`, `energy_commit` — and
+//! `chebyshev_finish`, as `Solver::chebyshev_or_descent_iteration`), then pass A and
 //! `measure` at the final iterate (the step's reported force residual), `finish` (its
 //! statistics) and `end_step` (velocities, positions). Once a step has stopped, the remaining
 //! iterations' kernels are dispatched with zero workgroups (indirect dispatch sizes that
@@ -14,13 +17,13 @@ use super::context::GpuContext;
 use super::layout::{self, Control, Params, StepStat, Terms, TERMS_BYTES};
 use crate::math::{Real, Vec3};
 use crate::model::{Model, State};
-use crate::solver::{StepReport, StepTimings};
+use crate::solver::{SolverMethod, StepReport, StepTimings};
 use std::time::Instant;
 use wgpu::util::DeviceExt;
 use wgpu::{BufferUsages, ShaderStages};
 
-/// Storage buffers the kernels bind (`ppd.wgsl`, bindings 1–13).
-pub const STORAGE_BUFFERS: u32 = 13;
+/// Storage buffers the kernels bind (`ppd.wgsl`, bindings 1–14).
+pub const STORAGE_BUFFERS: u32 = 14;
 /// Threads per workgroup of the per-vertex kernels (`WG` in `ppd.wgsl`).
 const WORKGROUP: u32 = 64;
 /// Steps recorded between two read-backs at most (the statistics buffer's length).
@@ -38,6 +41,23 @@ struct Pipelines {
     measure: wgpu::ComputePipeline,
     finish: wgpu::ComputePipeline,
     end_step: wgpu::ComputePipeline,
+    begin_chebyshev: wgpu::ComputePipeline,
+    chebyshev_weight: wgpu::ComputePipeline,
+    chebyshev_apply: wgpu::ComputePipeline,
+    energy_change: wgpu::ComputePipeline,
+    energy_decide: wgpu::ComputePipeline,
+    energy_commit: wgpu::ComputePipeline,
+    chebyshev_finish: wgpu::ComputePipeline,
+}
+
+/// What [`GpuSolver::probe`] read back.
+pub struct Probe {
+    /// Pass A's terms per vertex.
+    pub terms: Vec<Terms>,
+    /// Pass B's `Δ` (xyz) and `Δ·r` (w) per vertex.
+    pub delta: Vec<[f32; 4]>,
+    /// Each vertex's share of the incremental potential.
+    pub potential: Vec<f32>,
 }
 
 /// The step of `ppd` on a GPU, its state resident there.
@@ -53,6 +73,7 @@ pub struct GpuSolver {
     velocities: wgpu::Buffer,
     terms: wgpu::Buffer,
     delta: wgpu::Buffer,
+    accel: wgpu::Buffer,
     kinematic_target: wgpu::Buffer,
     control: wgpu::Buffer,
     stats: wgpu::Buffer,
@@ -60,9 +81,12 @@ pub struct GpuSolver {
     n: usize,
     workgroups: u32,
     max_iterations: usize,
+    chebyshev: bool,
     time_step: Real,
     /// The positions the handles' motions start from (the initial state's).
     initial_positions: Vec<Vec3>,
+    /// `ppd-chebyshev`'s energy-check rollbacks in each step of the last [`GpuSolver::advance`].
+    rollbacks: Vec<usize>,
     /// The kinematic vertices' targets as last uploaded (`hi`, `lo` per vertex; free vertices
     /// zero).
     targets: Vec<[f32; 4]>,
@@ -125,6 +149,7 @@ impl GpuSolver {
         let device = &ctx.device;
         let h = params.time_step;
         let free = model.kinematic.iter().filter(|k| !**k).count().max(1);
+        let chebyshev = params.method == SolverMethod::PpdChebyshev;
         let uniform = Params {
             n: n as u32,
             max_iterations: params.max_iterations as u32,
@@ -136,7 +161,9 @@ impl GpuSolver {
             tolerance: params.tolerance as f32,
             gravity: layout::vec4(model.gravity, 0.0),
             free_count: free as f32,
-            pad: [0.0; 3],
+            method: chebyshev as u32,
+            chebyshev_delay: params.chebyshev_delay as u32,
+            chebyshev_rho: params.chebyshev_rho as f32,
         };
         let params_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("params"),
@@ -166,6 +193,7 @@ impl GpuSolver {
         let control = zeroed(device, "control", std::mem::size_of::<Control>() as u64);
         let stat_bytes = std::mem::size_of::<StepStat>() as u64;
         let stats = zeroed(device, "stats", MAX_BATCH as u64 * stat_bytes);
+        let accel = zeroed(device, "accel", 4 * n as u64 * v4);
         let readback = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("readback"),
             size: 3 * n as u64 * v4 + MAX_BATCH as u64 * stat_bytes,
@@ -202,7 +230,7 @@ impl GpuSolver {
         // group 1: the iteration kernels' dispatch sizes, bound where they are written
         let dispatch = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("dispatch"),
-            size: 32,
+            size: 64,
             usage: BufferUsages::STORAGE | BufferUsages::INDIRECT,
             mapped_at_creation: false,
         });
@@ -236,6 +264,7 @@ impl GpuSolver {
             &partials,
             &control,
             &stats,
+            &accel,
         ];
         let bind_entries: Vec<wgpu::BindGroupEntry> = buffers
             .iter()
@@ -266,7 +295,7 @@ impl GpuSolver {
             immediate_size: 0,
         });
         let pipeline = |entry: &str| {
-            let writes_dispatch = entry == "begin_step" || entry == "check";
+            let writes_dispatch = matches!(entry, "begin_step" | "check" | "chebyshev_weight");
             device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
                 label: Some(entry),
                 layout: Some(if writes_dispatch {
@@ -292,6 +321,13 @@ impl GpuSolver {
             measure: pipeline("measure"),
             finish: pipeline("finish"),
             end_step: pipeline("end_step"),
+            begin_chebyshev: pipeline("begin_chebyshev"),
+            chebyshev_weight: pipeline("chebyshev_weight"),
+            chebyshev_apply: pipeline("chebyshev_apply"),
+            energy_change: pipeline("energy_change"),
+            energy_decide: pipeline("energy_decide"),
+            energy_commit: pipeline("energy_commit"),
+            chebyshev_finish: pipeline("chebyshev_finish"),
         };
         if let Some(e) = pollster::block_on(scope.pop()) {
             return Err(format!("the GPU kernels did not build: {e}"));
@@ -307,6 +343,7 @@ impl GpuSolver {
             velocities,
             terms,
             delta,
+            accel,
             kinematic_target,
             control,
             stats,
@@ -314,12 +351,19 @@ impl GpuSolver {
             n,
             workgroups,
             max_iterations: params.max_iterations,
+            chebyshev,
             time_step: h,
             initial_positions: initial.positions.clone(),
             targets: Vec::new(),
+            rollbacks: Vec::new(),
         };
         solver.set_state(model, initial);
         Ok(solver)
+    }
+
+    /// `ppd-chebyshev`'s energy-check rollbacks in each step of the last `advance`.
+    pub fn rollbacks(&self) -> &[usize] {
+        &self.rollbacks
     }
 
     /// The adapter the kernels run on.
@@ -369,6 +413,7 @@ impl GpuSolver {
         steps: usize,
     ) -> Result<Vec<StepReport>, String> {
         let mut reports = Vec::with_capacity(steps);
+        self.rollbacks.clear();
         let mut left = steps;
         while left > 0 {
             let batch = left.min(MAX_BATCH);
@@ -430,6 +475,8 @@ impl GpuSolver {
         }
         let seconds = clock.elapsed().as_secs_f64() / steps as Real;
         let mut reports = Vec::with_capacity(steps);
+        self.rollbacks
+            .extend(stats.iter().map(|s| s.rollbacks as usize));
         for (k, s) in stats.iter().enumerate() {
             if s.diverged != 0 {
                 return Err(format!(
@@ -454,13 +501,10 @@ impl GpuSolver {
     }
 
     /// Pass A and pass B at positions `y` with the predictor `predicted` (the kernel tests and
-    /// diagnostics): every vertex's pass A terms, and pass B's `Δ = D⁻¹ r` with `Δ·r`. Leaves
-    /// the solver at `y` (velocities unchanged).
-    pub fn probe(
-        &mut self,
-        y: &[Vec3],
-        predicted: &[Vec3],
-    ) -> Result<(Vec<Terms>, Vec<[f32; 4]>), String> {
+    /// diagnostics): every vertex's pass A terms, pass B's `Δ = D⁻¹ r` with `Δ·r`, and its
+    /// share of the incremental potential, `½ m ‖y − ỹ‖² + h² W_i` (free vertices; kinematic:
+    /// `h² W_i`). Leaves the solver at `y` (velocities unchanged).
+    pub fn probe(&mut self, y: &[Vec3], predicted: &[Vec3]) -> Result<Probe, String> {
         let mut x = Vec::with_capacity(2 * self.n);
         let mut moves = Vec::with_capacity(2 * self.n);
         for (p, q) in y.iter().zip(predicted) {
@@ -478,7 +522,7 @@ impl GpuSolver {
         let terms_bytes = n * TERMS_BYTES;
         let probe = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("probe"),
-            size: terms_bytes + n * 16,
+            size: terms_bytes + n * 16 + n * 64,
             usage: BufferUsages::MAP_READ | BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
@@ -486,18 +530,24 @@ impl GpuSolver {
         {
             let mut pass = encoder.begin_compute_pass(&Default::default());
             pass.set_bind_group(0, &self.bind_group, &[]);
-            for pipeline in [&self.pipelines.pass_a_final, &self.pipelines.pass_b] {
+            let p = &self.pipelines;
+            for pipeline in [&p.pass_a_final, &p.pass_b, &p.begin_chebyshev] {
                 pass.set_pipeline(pipeline);
                 pass.dispatch_workgroups(self.workgroups, 1, 1);
             }
         }
         encoder.copy_buffer_to_buffer(&self.terms, 0, &probe, 0, terms_bytes);
         encoder.copy_buffer_to_buffer(&self.delta, 0, &probe, terms_bytes, n * 16);
+        encoder.copy_buffer_to_buffer(&self.accel, 0, &probe, terms_bytes + n * 16, n * 64);
         queue.submit([encoder.finish()]);
-        let data = read_back(device, &probe, terms_bytes + n * 16)?;
-        let terms = bytemuck::cast_slice(&data[..terms_bytes as usize]).to_vec();
-        let delta = bytemuck::cast_slice(&data[terms_bytes as usize..]).to_vec();
-        Ok((terms, delta))
+        let data = read_back(device, &probe, terms_bytes + n * 16 + n * 64)?;
+        let (t, d) = (terms_bytes as usize, (terms_bytes + n * 16) as usize);
+        let accel: &[[f32; 4]] = bytemuck::cast_slice(&data[d..]);
+        Ok(Probe {
+            terms: bytemuck::cast_slice(&data[..t]).to_vec(),
+            delta: bytemuck::cast_slice(&data[t..d]).to_vec(),
+            potential: (0..self.n).map(|i| accel[4 * i + 3][0]).collect(),
+        })
     }
 
     /// One whole step's kernels (module docs).
@@ -507,11 +557,16 @@ impl GpuSolver {
         pass.set_bind_group(0, &self.bind_group, &[]);
         pass.set_bind_group(1, &self.dispatch_group, &[]);
         let wg = self.workgroups;
-        let (per_vertex, single) = (0, 16); // offsets of the dispatch sizes
+        // offsets of the dispatch sizes (`dispatch` in ppd.wgsl)
+        let (per_vertex, single, check_vertex, check_single) = (0, 16, 32, 48);
         pass.set_pipeline(&p.begin_step);
         pass.dispatch_workgroups(1, 1, 1);
         pass.set_pipeline(&p.predict);
         pass.dispatch_workgroups(wg, 1, 1);
+        if self.chebyshev {
+            pass.set_pipeline(&p.begin_chebyshev);
+            pass.dispatch_workgroups(wg, 1, 1);
+        }
         for _ in 0..self.max_iterations {
             // sized by `check`: nothing once the step has stopped
             for (pipeline, at) in [
@@ -522,6 +577,22 @@ impl GpuSolver {
             ] {
                 pass.set_pipeline(pipeline);
                 pass.dispatch_workgroups_indirect(&self.dispatch, at);
+            }
+            if self.chebyshev {
+                pass.set_pipeline(&p.chebyshev_weight);
+                pass.dispatch_workgroups(1, 1, 1);
+                // the energy check's kernels are sized by `chebyshev_weight`: nothing in the
+                // iterations without one
+                for (pipeline, at) in [
+                    (&p.chebyshev_apply, per_vertex),
+                    (&p.energy_change, check_vertex),
+                    (&p.energy_decide, check_single),
+                    (&p.energy_commit, check_vertex),
+                    (&p.chebyshev_finish, per_vertex),
+                ] {
+                    pass.set_pipeline(pipeline);
+                    pass.dispatch_workgroups_indirect(&self.dispatch, at);
+                }
             }
             pass.set_pipeline(&p.check);
             pass.dispatch_workgroups(1, 1, 1);
