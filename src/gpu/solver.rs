@@ -1,4 +1,5 @@
-//! `GpuSolver`: `ppd`'s (and `ppd-chebyshev`'s) step on the device (module docs of [`super`], kernels in `ppd.wgsl`).
+//! `GpuSolver`: `ppd`'s (and `ppd-chebyshev`'s) step on the device (module docs of
+//! [`super`], kernels in `ppd.wgsl`).
 //!
 //! A step is one compute pass: `begin_step`, `predict`, then `max_iterations` times pass A,
 //! pass B, `gather_force` (the iteration's force residual), pass C and `check` (the stop, as
@@ -60,7 +61,7 @@ pub struct Probe {
     pub potential: Vec<f32>,
 }
 
-/// The step of `ppd` on a GPU, its state resident there.
+/// The step of `ppd` or `ppd-chebyshev` on a GPU, its state resident there.
 pub struct GpuSolver {
     ctx: GpuContext,
     pipelines: Pipelines,
