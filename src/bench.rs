@@ -285,26 +285,24 @@ pub fn bench_scene(
     let (mut at_cap, mut unsolved, mut worst) = (0usize, 0usize, 0.0 as Real);
     let started = Instant::now();
     // frame by frame, as `run` steps (the GPU reads back once per frame)
-    let mut reports = Vec::with_capacity(steps);
     for frame in 0..frames.max(1) {
-        let frame_reports = stepper
+        let reports = stepper
             .advance(&model, &mut state, steps_per_frame)
             .map_err(|e| {
                 crate::error::Error::Diverged(format!("{}: frame {}: {e}", scene.name, frame + 1))
             })?;
-        reports.extend(frame_reports);
-    }
-    for report in reports {
-        timings += report.timings;
-        iterations += report.iterations;
-        linear += report.linear_iterations;
-        pairs_sum += report.contact_pairs;
-        pairs_max = pairs_max.max(report.contact_pairs);
-        candidates += report.candidate_pairs;
-        clamped += report.clamped_vertices;
-        at_cap += report.at_cap as usize;
-        unsolved += (report.force_residual > params.force_tolerance) as usize;
-        worst = worst.max(report.force_residual);
+        for report in reports {
+            timings += report.timings;
+            iterations += report.iterations;
+            linear += report.linear_iterations;
+            pairs_sum += report.contact_pairs;
+            pairs_max = pairs_max.max(report.contact_pairs);
+            candidates += report.candidate_pairs;
+            clamped += report.clamped_vertices;
+            at_cap += report.at_cap as usize;
+            unsolved += (report.force_residual > params.force_tolerance) as usize;
+            worst = worst.max(report.force_residual);
+        }
     }
     let wall = started.elapsed().as_secs_f64();
     let simulated = steps as Real * params.time_step;

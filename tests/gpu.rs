@@ -3,6 +3,8 @@
 //! say so and pass, unless `PERICLOTH_REQUIRE_GPU` is set (CI sets it), where they fail.
 #![cfg(feature = "gpu")]
 
+mod common;
+use common::{noise, temp_dir};
 use pericloth::gpu::{AdapterChoice, GpuContext, GpuSolver};
 use pericloth::math::{Real, Vec3};
 use pericloth::model::{Model, State};
@@ -110,14 +112,6 @@ fn the_hanging_cloth_steps_as_on_the_cpu() {
     eprintln!("{adapter}: |Δx| ≤ {dx:.2e} m, |Δv| ≤ {dv:.2e} m/s after 50 steps");
 }
 
-/// A deterministic pseudo-random number in [−1, 1).
-fn lcg(seed: &mut u64) -> Real {
-    *seed = seed
-        .wrapping_mul(6364136223846793005)
-        .wrapping_add(1442695040888963407);
-    ((*seed >> 11) as Real / (1u64 << 53) as Real) * 2.0 - 1.0
-}
-
 fn col(c: [f32; 4]) -> Vec3 {
     Vec3::new(c[0] as Real, c[1] as Real, c[2] as Real)
 }
@@ -153,13 +147,13 @@ fn pass_a_and_pass_b_match_their_cpu_twins() {
             .positions
             .iter()
             .map(|p| {
-                let q = *p * (1.0 + 0.3 * lcg(&mut seed));
-                q + Vec3::new(lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)) * 0.01
+                let q = *p * (1.0 + 0.3 * noise(&mut seed));
+                q + Vec3::new(noise(&mut seed), noise(&mut seed), noise(&mut seed)) * 0.01
             })
             .collect();
         let predicted: Vec<Vec3> = y
             .iter()
-            .map(|p| *p + Vec3::new(lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)) * 1e-3)
+            .map(|p| *p + Vec3::new(noise(&mut seed), noise(&mut seed), noise(&mut seed)) * 1e-3)
             .collect();
         let probe = gpu.probe(&y, &predicted).unwrap();
         let (terms, delta) = (&probe.terms, &probe.delta);
@@ -292,7 +286,7 @@ fn a_gpu_run_writes_its_outputs_and_resumes() {
     // `run` opens its own adapter: the one found here (lavapipe in CI)
     std::env::set_var("PERICLOTH_GPU_ADAPTER", &ctx.info.name);
     drop(ctx);
-    let base = std::env::temp_dir().join(format!("pericloth-gpu-run-{}", std::process::id()));
+    let base = temp_dir("gpu", "run");
     let run = |backend: &str, dir: &std::path::Path, frames: Option<usize>| {
         let sets: Vec<String> = [
             "quality=ci",

@@ -40,19 +40,19 @@ pub struct Membrane {
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
 pub struct Params {
     pub n: u32,
-    pub max_iterations: u32,
     pub workgroups: u32,
     pub step_length: u32,
+    /// 0: `ppd`, 1: `ppd-chebyshev`.
+    pub method: u32,
     pub h: f32,
     pub h2: f32,
     pub force_tolerance: f32,
     pub tolerance: f32,
     pub gravity: [f32; 4],
     pub free_count: f32,
-    /// 0: `ppd`, 1: `ppd-chebyshev`.
-    pub method: u32,
     pub chebyshev_delay: u32,
     pub chebyshev_rho: f32,
+    pub pad: f32,
 }
 
 /// `Control` of `ppd.wgsl`.
@@ -71,9 +71,8 @@ pub struct Control {
     pub since_check: u32,
     pub has_older: u32,
     pub rollbacks: u32,
-    pub energy_due: u32,
     pub accept: u32,
-    pub pad: [u32; 2],
+    pub pad: [u32; 3],
 }
 
 /// `StepStat` of `ppd.wgsl`: one step's outcome.
@@ -87,7 +86,7 @@ pub struct StepStat {
     pub worst: f32,
     pub mean: f32,
     pub moved: f32,
-    pub force_last: f32,
+    pub pad: f32,
 }
 
 /// `Terms` of `ppd.wgsl`: pass A's output for vertex i (`kernels::NeighborTerms` and the block
@@ -122,6 +121,17 @@ pub fn split(p: Vec3) -> ([f32; 4], [f32; 4]) {
     let hi = p.as_vec3();
     let lo = p - hi.as_dvec3();
     ([hi.x, hi.y, hi.z, 0.0], vec4(lo, 0.0))
+}
+
+/// Positions as the kernels hold them: `hi` at `2i`, `lo` at `2i + 1` ([`split`]).
+pub fn split_all(positions: &[Vec3]) -> Vec<[f32; 4]> {
+    positions
+        .iter()
+        .flat_map(|p| {
+            let (hi, lo) = split(*p);
+            [hi, lo]
+        })
+        .collect()
 }
 
 /// The per-vertex constants.
@@ -168,11 +178,6 @@ pub fn bonds(model: &Model) -> Vec<Bond> {
             }
         })
         .collect()
-}
-
-/// The triangle fans, `(a, b)` per triangle `(i, a, b)`.
-pub fn fans(model: &Model) -> Vec<[u32; 2]> {
-    model.fan_pairs.clone()
 }
 
 /// The membranes' laws.

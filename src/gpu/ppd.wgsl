@@ -13,19 +13,19 @@
 
 struct Params {
     n: u32,
-    max_iterations: u32,
     workgroups: u32,
     step_length: u32,
+    // 0: ppd, 1: ppd-chebyshev
+    method: u32,
     h: f32,
     h2: f32,
     force_tolerance: f32,
     tolerance: f32,
     gravity: vec4<f32>,
     free_count: f32,
-    // 0: ppd, 1: ppd-chebyshev
-    method: u32,
     chebyshev_delay: u32,
     chebyshev_rho: f32,
+    pad: f32,
 }
 
 struct VertexConst {
@@ -74,18 +74,18 @@ struct Control {
     force: f32,
     moved: f32,
     // Chebyshev (`method::Acceleration`): ω, ρ, the iterations since the sequence (re)started,
-    // since the last energy check, whether yᵏ⁻¹ is there, the rollbacks, whether this
-    // iteration checks the energy and whether the check accepted the iterate
+    // since the last energy check, whether yᵏ⁻¹ is there, the rollbacks, and whether the
+    // last energy check accepted the iterate
     omega: f32,
     rho: f32,
     count: u32,
     since_check: u32,
     has_older: u32,
     rollbacks: u32,
-    energy_due: u32,
     accept: u32,
     pad0: u32,
     pad1: u32,
+    pad2: u32,
 }
 
 struct StepStat {
@@ -96,7 +96,7 @@ struct StepStat {
     worst: f32,
     mean: f32,
     moved: f32,
-    force_last: f32,
+    pad: f32,
 }
 
 const NO_VERTEX: u32 = 0xffffffffu;
@@ -688,7 +688,6 @@ fn begin_step() {
     control.since_check = 0u;
     control.has_older = 0u;
     control.rollbacks = 0u;
-    control.energy_due = 0u;
     control.accept = 0u;
 }
 
@@ -724,24 +723,15 @@ fn predict(@builtin(global_invocation_id) gid: vec3<u32>) {
     moves[2u * i + 1u] = vec4<f32>(p, 0.0);
 }
 
-fn write_terms(i: u32) {
+// Pass A: in the iterations (dispatched with zero workgroups once the step has stopped, as are
+// pass B, `gather_force` and pass C, so none of them looks at `control.done`) and at the
+// step's final iterate.
+@compute @workgroup_size(64)
+fn pass_a(@builtin(global_invocation_id) gid: vec3<u32>) {
+    let i = gid.x;
     if (i < params.n) {
         terms[i] = vertex_terms(i);
     }
-}
-
-@compute @workgroup_size(64)
-fn pass_a(@builtin(global_invocation_id) gid: vec3<u32>, @builtin(local_invocation_index) lid: u32) {
-    if (load_done(lid) != 0u) {
-        return;
-    }
-    write_terms(gid.x);
-}
-
-// Pass A at the step's final iterate, whatever stopped the iteration.
-@compute @workgroup_size(64)
-fn pass_a_final(@builtin(global_invocation_id) gid: vec3<u32>) {
-    write_terms(gid.x);
 }
 
 @compute @workgroup_size(64)
@@ -750,9 +740,6 @@ fn pass_b(
     @builtin(local_invocation_index) lid: u32,
     @builtin(workgroup_id) group: vec3<u32>,
 ) {
-    if (load_done(lid) != 0u) {
-        return;
-    }
     let j = gid.x;
     var force = 0.0;
     if (j < params.n) {
@@ -775,9 +762,6 @@ fn pass_c(
     @builtin(local_invocation_index) lid: u32,
     @builtin(workgroup_id) group: vec3<u32>,
 ) {
-    if (load_done(lid) != 0u) {
-        return;
-    }
     let j = gid.x;
     var moved = 0.0;
     var non_finite = 0.0;
@@ -819,9 +803,6 @@ fn pass_c(
 // After pass B: the iteration's force residual (its partials, x), before pass C reuses them.
 @compute @workgroup_size(256)
 fn gather_force(@builtin(local_invocation_index) lid: u32) {
-    if (load_done(lid) != 0u) {
-        return;
-    }
     let total = reduce_partials(lid);
     if (lid == 0u) {
         control.force = total.x;
@@ -877,7 +858,6 @@ fn chebyshev_weight() {
     if (due) {
         control.since_check = 0u;
     }
-    control.energy_due = select(0u, 1u, due);
     dispatch[2] = vec4<u32>(select(0u, params.workgroups, due), 1u, 1u, 0u);
     dispatch[3] = vec4<u32>(select(0u, 1u, due), 1u, 1u, 0u);
 }
@@ -995,7 +975,6 @@ fn finish(@builtin(local_invocation_index) lid: u32) {
         s.worst = total.x;
         s.mean = total.z / params.free_count;
         s.moved = control.moved;
-        s.force_last = control.force;
         stats[k] = s;
         control.step = k + 1u;
     }

@@ -1,7 +1,7 @@
 //! `GpuSolver`: `ppd`'s (and `ppd-chebyshev`'s) step on the device (module docs of
 //! [`super`], kernels in `ppd.wgsl`).
 //!
-//! A step is one compute pass: `begin_step`, `predict`, then `max_iterations` times pass A,
+//! A step is one compute pass: `begin_step`, `predict`, then `solver.max_iterations` times pass A,
 //! pass B, `gather_force` (the iteration's force residual), pass C and `check` (the stop, as
 //! `Solver::step` judges it: the force tolerance or the move tolerance), then pass A and
 //! (`ppd-chebyshev`: after pass C, `chebyshev_weight`, `chebyshev_apply`, the energy check
@@ -38,7 +38,6 @@ struct Pipelines {
     gather_force: wgpu::ComputePipeline,
     pass_c: wgpu::ComputePipeline,
     check: wgpu::ComputePipeline,
-    pass_a_final: wgpu::ComputePipeline,
     measure: wgpu::ComputePipeline,
     finish: wgpu::ComputePipeline,
     end_step: wgpu::ComputePipeline,
@@ -153,18 +152,18 @@ impl GpuSolver {
         let chebyshev = params.method == SolverMethod::PpdChebyshev;
         let uniform = Params {
             n: n as u32,
-            max_iterations: params.max_iterations as u32,
             workgroups,
             step_length: params.step_length as u32,
+            method: chebyshev as u32,
             h: h as f32,
             h2: (h * h) as f32,
             force_tolerance: params.force_tolerance as f32,
             tolerance: params.tolerance as f32,
             gravity: layout::vec4(model.gravity, 0.0),
             free_count: free as f32,
-            method: chebyshev as u32,
             chebyshev_delay: params.chebyshev_delay as u32,
             chebyshev_rho: params.chebyshev_rho as f32,
+            pad: 0.0,
         };
         let params_buffer = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("params"),
@@ -177,7 +176,7 @@ impl GpuSolver {
             bytemuck::cast_slice(&layout::vertices(model)),
         );
         let bonds = storage(device, "bonds", bytemuck::cast_slice(&layout::bonds(model)));
-        let fans = storage(device, "fans", bytemuck::cast_slice(&layout::fans(model)));
+        let fans = storage(device, "fans", bytemuck::cast_slice(&model.fan_pairs));
         let membranes = storage(
             device,
             "membranes",
@@ -318,7 +317,6 @@ impl GpuSolver {
             gather_force: pipeline("gather_force"),
             pass_c: pipeline("pass_c"),
             check: pipeline("check"),
-            pass_a_final: pipeline("pass_a_final"),
             measure: pipeline("measure"),
             finish: pipeline("finish"),
             end_step: pipeline("end_step"),
@@ -358,7 +356,7 @@ impl GpuSolver {
             targets: Vec::new(),
             rollbacks: Vec::new(),
         };
-        solver.set_state(model, initial);
+        solver.set_state(initial);
         Ok(solver)
     }
 
@@ -373,13 +371,8 @@ impl GpuSolver {
     }
 
     /// Uploads positions and velocities (a resumed run's state).
-    pub fn set_state(&mut self, model: &Model, state: &State) {
-        let mut x = Vec::with_capacity(2 * self.n);
-        for p in &state.positions {
-            let (hi, lo) = layout::split(*p);
-            x.push(hi);
-            x.push(lo);
-        }
+    pub fn set_state(&mut self, state: &State) {
+        let x = layout::split_all(&state.positions);
         let v: Vec<[f32; 4]> = state
             .velocities
             .iter()
@@ -388,7 +381,6 @@ impl GpuSolver {
         let queue = &self.ctx.queue;
         queue.write_buffer(&self.positions, 0, bytemuck::cast_slice(&x));
         queue.write_buffer(&self.velocities, 0, bytemuck::cast_slice(&v));
-        let _ = model;
     }
 
     /// Uploads the kinematic vertices' positions at `t` where they changed since the last
@@ -506,15 +498,12 @@ impl GpuSolver {
     /// share of the incremental potential, `½ m ‖y − ỹ‖² + h² W_i` (free vertices; kinematic:
     /// `h² W_i`). Leaves the solver at `y` (velocities unchanged).
     pub fn probe(&mut self, y: &[Vec3], predicted: &[Vec3]) -> Result<Probe, String> {
-        let mut x = Vec::with_capacity(2 * self.n);
-        let mut moves = Vec::with_capacity(2 * self.n);
-        for (p, q) in y.iter().zip(predicted) {
-            let (hi, lo) = layout::split(*p);
-            x.push(hi);
-            x.push(lo);
-            moves.push([0.0; 4]);
-            moves.push(layout::vec4(*q - *p, 0.0));
-        }
+        let x = layout::split_all(y);
+        let moves: Vec<[f32; 4]> = y
+            .iter()
+            .zip(predicted)
+            .flat_map(|(p, q)| [[0.0; 4], layout::vec4(*q - *p, 0.0)])
+            .collect();
         let (device, queue) = (&self.ctx.device, &self.ctx.queue);
         queue.write_buffer(&self.positions, 0, bytemuck::cast_slice(&x));
         queue.write_buffer(&self.moves, 0, bytemuck::cast_slice(&moves));
@@ -532,7 +521,7 @@ impl GpuSolver {
             let mut pass = encoder.begin_compute_pass(&Default::default());
             pass.set_bind_group(0, &self.bind_group, &[]);
             let p = &self.pipelines;
-            for pipeline in [&p.pass_a_final, &p.pass_b, &p.begin_chebyshev] {
+            for pipeline in [&p.pass_a, &p.pass_b, &p.begin_chebyshev] {
                 pass.set_pipeline(pipeline);
                 pass.dispatch_workgroups(self.workgroups, 1, 1);
             }
@@ -599,7 +588,7 @@ impl GpuSolver {
             pass.dispatch_workgroups(1, 1, 1);
         }
         for (pipeline, groups) in [
-            (&p.pass_a_final, wg),
+            (&p.pass_a, wg),
             (&p.measure, wg),
             (&p.finish, 1),
             (&p.end_step, wg),

@@ -89,12 +89,12 @@ impl Stepper {
     }
 
     /// Positions and velocities set from outside (a resumed run's).
-    pub fn set_state(&mut self, model: &Model, state: &State) {
+    pub fn set_state(&mut self, state: &State) {
         #[cfg(feature = "gpu")]
         if let Some(gpu) = &mut self.gpu {
-            gpu.set_state(model, state);
+            gpu.set_state(state);
         }
-        let _ = (model, state);
+        let _ = state;
     }
 
     /// `steps` steps from `state`, each one's report (the GPU reads back once, at the end).

@@ -320,7 +320,7 @@ pub fn run_scene_with_warnings(
             state.positions.clone_from(&ck.positions);
             state.velocities.clone_from(&ck.velocities);
             state.time = ck.time;
-            stepper.set_state(&model, &state);
+            stepper.set_state(&state);
             summary.frames = ck.frame;
             if frames == ck.frame {
                 summary.wall_seconds = started.elapsed().as_secs_f64();
