@@ -219,7 +219,9 @@ fn assert_no_frame_intersects(name: &str, extra: &[&str], frames: usize) {
 /// the layers keep at least half their thickness ξ = 1.5 mm apart in every frame — its barrier
 /// is singular at ξ/2; under `ppd` the stack was pressed to the clamp's floor ξ/20 = 75 µm. At
 /// ci the mesh spacing (7.5 cm) is beyond twice the barrier's reach, so every pair has the
-/// full ξ.
+/// full ξ. And every step is solved: the layers are identical meshes, every edge over a
+/// parallel one, and before the edge–edge mollifier (`solver::self_contact::newton`) 39 of
+/// the 408 steps stopped at the cap, Newton cycling between two iterates.
 #[test]
 fn three_layers_over_the_ball_never_intersect_and_keep_half_their_thickness() {
     let stats = run_ci("cloth-over-ball", &["layers=3"], 24, true);
@@ -231,6 +233,8 @@ fn three_layers_over_the_ball_never_intersect_and_keep_half_their_thickness() {
         assert_eq!(s.extra["intersections"], 0, "frame {} intersects", s.frame);
         let d = s.extra["min_distance"].as_f64().unwrap();
         assert!(d >= 0.5 * 0.0015, "frame {}: closest pair {d} m", s.frame);
+        let capped = s.extra["steps_at_cap"].as_u64().unwrap();
+        assert_eq!(capped, 0, "frame {}: {capped} steps at the cap", s.frame);
     }
 }
 

@@ -64,6 +64,15 @@ pub struct SelfContact {
     clearance: Vec<Real>,
     drift_at_clearance: Vec<Real>,
     drift: Vec<Real>,
+    /// Per pair, the `safe_epoch` at which `clearance` was measured ([`STALE`]: before it
+    /// changed, or unknown). A pair measured at the current `safe` need not be measured again:
+    /// the filters would get the same bits.
+    measured_epoch: Vec<u64>,
+    /// Counts the changes of `safe` ([`SelfContact::certify`]).
+    safe_epoch: u64,
+    /// `newton-pcg`'s last line-search trial: its pairs within reach and their distances, which
+    /// become measured clearances when the trial is accepted (`newton_accept`).
+    pub(super) trial_distances: Option<Vec<(u32, Real)>>,
     /// Per vertex: `drift` + distance from `safe` to the proposal being filtered.
     reach_bound: Vec<Real>,
     /// `G`: at the last full filter, the smallest `bound − (reach + slack)` over all pairs;
@@ -189,6 +198,9 @@ fn frame_spread(shifts: &[Vec3]) -> Real {
 }
 
 /// Keeps the elements `i` of `v` with `kept[i]`, in order.
+/// `measured_epoch` of a pair not measured at the current `safe`.
+const STALE: u64 = u64::MAX;
+
 fn retain_kept<T>(v: &mut Vec<T>, kept: &[bool]) {
     let mut k = kept.iter();
     v.retain(|_| *k.next().unwrap_or(&false));
@@ -276,6 +288,9 @@ impl SelfContact {
             clearance: Vec::new(),
             drift_at_clearance: Vec::new(),
             drift: vec![0.0; n],
+            measured_epoch: Vec::new(),
+            safe_epoch: 0,
+            trial_distances: None,
             reach_bound: vec![0.0; n],
             global_slack: Real::NEG_INFINITY,
             drift_since_slack: 0.0,
@@ -361,6 +376,8 @@ impl SelfContact {
         self.clearance = s.clearance;
         self.drift_at_clearance = s.drift_at_clearance;
         self.drift = s.drift;
+        self.measured_epoch = vec![STALE; self.pairs.len()];
+        self.trial_distances = None;
         self.global_slack = s.global_slack;
         self.close = None;
         self.drift_since_slack = s.drift_since_slack;
@@ -534,6 +551,7 @@ impl SelfContact {
         let new_at: Vec<Real> = new_pairs.par_iter().map(|p| drift_of(p, drift)).collect();
         match &renewed {
             None => {
+                self.measured_epoch = vec![STALE; new_pairs.len()];
                 self.pairs = new_pairs;
                 self.clearance = new_clearance;
                 self.drift_at_clearance = new_at;
@@ -548,11 +566,15 @@ impl SelfContact {
                 retain_kept(&mut self.pairs, &kept);
                 retain_kept(&mut self.clearance, &kept);
                 retain_kept(&mut self.drift_at_clearance, &kept);
+                retain_kept(&mut self.measured_epoch, &kept);
+                self.measured_epoch
+                    .extend(std::iter::repeat_n(STALE, new_pairs.len()));
                 self.pairs.extend(new_pairs);
                 self.clearance.extend(new_clearance);
                 self.drift_at_clearance.extend(new_at);
             }
         }
+        self.trial_distances = None;
         self.global_slack = Real::NEG_INFINITY;
         self.close = None;
         self.timings.broad_phase += clock.elapsed().as_secs_f64();
@@ -597,19 +619,27 @@ impl SelfContact {
                 .filter(|&i| suspect(i))
                 .collect(),
         };
-        // measure the suspects at `safe`: a fresh, tighter bound
-        let measured: Vec<(Real, Real)> = suspects
+        // measure the suspects at `safe`: a fresh, tighter bound (a suspect measured at this
+        // `safe` already is live: its test is the suspect test, with the same numbers)
+        let (epoch, measured_epoch) = (self.safe_epoch, &self.measured_epoch);
+        let measured: Vec<Option<(Real, Real)>> = suspects
             .par_iter()
             .map(|&i| {
                 let p = &pairs[i as usize];
-                (p.distance(safe), drift_of(p, drift))
+                (measured_epoch[i as usize] != epoch)
+                    .then(|| (p.distance(safe), drift_of(p, drift)))
             })
             .collect();
         let mut live = Vec::with_capacity(suspects.len());
-        for (&i, &(d, at)) in suspects.iter().zip(&measured) {
+        for (&i, m) in suspects.iter().zip(&measured) {
             let k = i as usize;
+            let Some((d, at)) = *m else {
+                live.push(i);
+                continue;
+            };
             self.clearance[k] = d;
             self.drift_at_clearance[k] = at;
+            self.measured_epoch[k] = epoch;
             if d + at - drift_of(&self.pairs[k], &self.reach_bound) <= distance(&self.pairs[k]) {
                 live.push(i);
             }
@@ -645,6 +675,18 @@ impl SelfContact {
         let largest = apply_motion(&mut self.drift, safe, y, shift, |_, d, motion| *d += motion);
         self.drift_since_slack += largest;
         self.safe.copy_from_slice(y);
+        self.safe_epoch += 1;
+        self.trial_distances = None;
+    }
+
+    /// Records distances measured at the current `safe` (`(pair, distance)`) as its clearances.
+    fn record_clearances(&mut self, measured: &[(u32, Real)]) {
+        for &(i, d) in measured {
+            let k = i as usize;
+            self.clearance[k] = d;
+            self.drift_at_clearance[k] = drift_of(&self.pairs[k], &self.drift);
+            self.measured_epoch[k] = self.safe_epoch;
+        }
     }
 
     /// Clamps `y` from `safe`; a certified result becomes the new `safe`.

@@ -19,6 +19,16 @@
 //! - Gradient `κ Ψ_N′(d) c_k n` at vertex k of the pair (`∂d/∂y_k = c_k n`); Hessian its
 //!   Gauss–Newton part `κ Ψ″(d) (c n)(c n)ᵀ` (PSD; the term `κ Ψ′ ∇²d` is left out), in the
 //!   CG product and, its diagonal blocks, in the preconditioner.
+//! - Nearly parallel edges (IPC's mollifier, Li et al. 2020 §4.3): the edge–edge distance is
+//!   not differentiable where two edges are parallel, and its curvature grows without bound as
+//!   they become so (the closest points run along the edges), which stalled Newton in stacked
+//!   layers — identical meshes, every edge over a parallel one (three layers on the ball: half
+//!   the steps of the frames in contact at the cap, the iterate cycling between two states
+//!   1.6e-8 m apart). An edge–edge pair's energy is `m(s) κ Ψ_N(d)` with `s = ‖e_a × e_b‖²`,
+//!   `m(s) = 2 s/ε − s²/ε²` below `ε = 10⁻³ ‖ē_a‖² ‖ē_b‖²` (rest lengths; C¹ at ε) and 1
+//!   above: it fades out below ~1.8°, where the point–triangle pairs of the same vertices
+//!   carry the contact. Its gradient adds `κ Ψ_N m′(s) ∂s/∂y`; the Hessian keeps the
+//!   Gauss–Newton part scaled by `m` (the mollifier's own terms, indefinite, are left out).
 //! - Certified iterates: the Newton start is clamped from the step's start
 //!   ([`SelfContact::newton_start`]); a line-search trial is only evaluated when the additive
 //!   CCD finds no pair reaching the clamp's floor on the segment from the current iterate
@@ -41,7 +51,7 @@ use crate::contact::barrier::{
     log_barrier, log_barrier_derivative, log_barrier_second_derivative, Barrier,
 };
 use crate::contact::clamp::clamp_to_time_of_impact;
-use crate::contact::pairs::{ContactPair, PairGeometry};
+use crate::contact::pairs::{ContactPair, PairGeometry, PairKind};
 use crate::math::{Real, Sym3, Vec3};
 use crate::model::Model;
 use crate::solver::obstacle_barrier::{friction_profile, STATIC_SPEED};
@@ -53,12 +63,47 @@ use std::time::Instant;
 pub struct ContactBarrier {
     pairs: Vec<ContactPair>,
     geometry: Vec<PairGeometry>,
-    /// `κ_p Ψ′(d_p)` (≤ 0).
+    /// `m_p κ_p Ψ′(d_p)` (≤ 0; `m_p` the mollifier, 1 but for nearly parallel edges).
     first: Vec<Real>,
-    /// `κ_p Ψ″(d_p)` (≥ 0).
+    /// `m_p κ_p Ψ″(d_p)` (≥ 0).
     second: Vec<Real>,
-    /// `Σ κ_p Ψ(d_p)`.
+    /// The mollified pairs: index into `pairs` and `κ Ψ m′(s) ∂s/∂y_k` at their vertices.
+    mollified: Vec<(u32, [Vec3; 4])>,
+    /// `Σ m_p κ_p Ψ(d_p)`.
     pub energy: Real,
+}
+
+/// IPC's mollifier threshold, a fraction of `‖ē_a‖² ‖ē_b‖²` (module docs).
+const MOLLIFIER_FRACTION: Real = 1e-3;
+
+/// The mollifier of an edge–edge pair at `x = [a0, a1, b0, b1]` (module docs): `m(s)` and
+/// `m′(s) ∂s/∂x_k`, or None where it is 1 (vertex–triangle pairs, edges at an angle).
+pub fn mollifier(p: &ContactPair, x: &[Vec3; 4], rest: &[Vec3]) -> Option<(Real, [Vec3; 4])> {
+    if p.kind != PairKind::EdgeEdge {
+        return None;
+    }
+    let [a0, a1, b0, b1] = p.vertices.map(|v| rest[v as usize]);
+    let threshold = MOLLIFIER_FRACTION * (a1 - a0).length_squared() * (b1 - b0).length_squared();
+    let (ea, eb) = (x[1] - x[0], x[3] - x[2]);
+    let u = ea.cross(eb);
+    let s = u.length_squared();
+    if s >= threshold {
+        return None;
+    }
+    let r = s / threshold;
+    let m = r * (2.0 - r);
+    let dm = 2.0 * (1.0 - r) / threshold;
+    // ∂s/∂e_a = 2 e_b × u, ∂s/∂e_b = 2 u × e_a
+    let (da, db) = (eb.cross(u) * (2.0 * dm), u.cross(ea) * (2.0 * dm));
+    Some((m, [-da, da, -db, db]))
+}
+
+/// `m κ Ψ_N` of a pair at `y` (the mollifier of [`mollifier`]; `psi` = `κ Ψ_N(d)`).
+fn mollified_energy(p: &ContactPair, y: &[Vec3], rest: &[Vec3], psi: Real) -> Real {
+    match mollifier(p, &p.gather(y), rest) {
+        Some((m, _)) => m * psi,
+        None => psi,
+    }
 }
 
 /// Where `Ψ_N`'s inner barrier is singular, and where its Taylor continuation starts, as
@@ -124,6 +169,13 @@ impl ContactBarrier {
             for (&v, &c) in p.vertices.iter().zip(&g.coefficients) {
                 if !model.kinematic[v as usize] {
                     r[v as usize] -= g.normal * (first * c);
+                }
+            }
+        }
+        for (k, gradient) in &self.mollified {
+            for (&v, d) in self.pairs[*k as usize].vertices.iter().zip(gradient) {
+                if !model.kinematic[v as usize] {
+                    r[v as usize] -= *d;
                 }
             }
         }
@@ -310,8 +362,16 @@ impl SelfContact {
         let clock = Instant::now();
         self.ensure_boxes(model, y);
         let near = self.pairs_within(y, |p| p.barrier.reach(), false);
-        let pairs = &self.pairs;
-        let terms: Vec<(ContactPair, PairGeometry, Real, Real, Real)> = near
+        let (pairs, rest) = (&self.pairs, &model.rest_positions);
+        type Term = (
+            ContactPair,
+            PairGeometry,
+            Real,
+            Real,
+            Real,
+            Option<[Vec3; 4]>,
+        );
+        let terms: Vec<Term> = near
             .par_iter()
             .filter_map(|&i| {
                 let p = pairs[i as usize];
@@ -321,15 +381,26 @@ impl SelfContact {
                 }
                 let k = kappa(model, &p);
                 let (energy, first, second) = newton_pair_terms(&p.barrier, g.distance);
-                Some((p, g, k * first, k * second, k * energy))
+                let (energy, first, second) = (k * energy, k * first, k * second);
+                Some(match mollifier(&p, &p.gather(y), rest) {
+                    None => (p, g, first, second, energy, None),
+                    Some((m, dm)) => {
+                        let gradient = dm.map(|d| d * energy);
+                        (p, g, m * first, m * second, m * energy, Some(gradient))
+                    }
+                })
             })
             .collect();
         out.pairs.clear();
         out.geometry.clear();
         out.first.clear();
         out.second.clear();
+        out.mollified.clear();
         out.energy = 0.0;
-        for (p, g, first, second, energy) in terms {
+        for (p, g, first, second, energy, mollified) in terms {
+            if let Some(gradient) = mollified {
+                out.mollified.push((out.pairs.len() as u32, gradient));
+            }
             out.pairs.push(p);
             out.geometry.push(g);
             out.first.push(first);
@@ -345,6 +416,7 @@ impl SelfContact {
     /// pair that would reach its floor on it (the trial is then shortened).
     pub fn newton_trial(&mut self, model: &Model, y: &[Vec3]) -> Option<Real> {
         let clock = Instant::now();
+        self.trial_distances = None;
         self.ensure_boxes(model, y);
         // nothing within reach on the segment: nothing to sweep either (ξ/2 < reach)
         let near = self.pairs_within(y, |p| p.barrier.reach(), false);
@@ -371,22 +443,32 @@ impl SelfContact {
             return None;
         }
         let clock = Instant::now();
-        let pairs = &self.pairs;
-        let energies: Vec<Real> = near
+        let (pairs, rest) = (&self.pairs, &model.rest_positions);
+        let terms: Vec<(Real, Real)> = near
             .par_iter()
             .map(|&i| {
                 let p = &pairs[i as usize];
-                kappa(model, p) * newton_pair_terms(&p.barrier, p.distance(y)).0
+                let d = p.distance(y);
+                let psi = kappa(model, p) * newton_pair_terms(&p.barrier, d).0;
+                (d, mollified_energy(p, y, rest, psi))
             })
             .collect();
+        let energy = terms.iter().map(|t| t.1).sum();
+        // the distances at y: clearances at `safe` once y is accepted (newton_accept)
+        let distances = near.iter().zip(&terms).map(|(&i, t)| (i, t.0)).collect();
+        self.trial_distances = Some(distances);
         self.timings.local += clock.elapsed().as_secs_f64();
-        Some(energies.iter().sum())
+        Some(energy)
     }
 
     /// An accepted trial `y` (cleared by [`SelfContact::newton_trial`]) becomes the certified
-    /// configuration.
+    /// configuration, and the distances the trial measured its pairs' clearances there.
     pub fn newton_accept(&mut self, y: &[Vec3]) {
+        let measured = self.trial_distances.take();
         self.certify(y);
+        if let Some(measured) = measured {
+            self.record_clearances(&measured);
+        }
     }
 
     /// The barrier's energy at `y` as an energy [J]: `Σ κ_p Ψ(d_p) / h²` over the pairs within
@@ -414,12 +496,12 @@ impl SelfContact {
                 if d >= p.barrier.reach() {
                     return 0.0;
                 }
-                let psi = if newton {
-                    newton_pair_terms(&p.barrier, d).0
+                if newton {
+                    let psi = kappa(model, p) * newton_pair_terms(&p.barrier, d).0;
+                    mollified_energy(p, y, &model.rest_positions, psi)
                 } else {
-                    p.barrier.pair_energy(d)
-                };
-                kappa(model, p) * psi
+                    kappa(model, p) * p.barrier.pair_energy(d)
+                }
             })
             .collect();
         energies.iter().sum::<Real>() / (self.time_step * self.time_step)
@@ -513,6 +595,8 @@ mod tests {
         let mut terms = ContactBarrier::default();
         contact.newton_barrier(&model, &y, &mut terms);
         assert!(terms.len() > 10, "{} pairs within reach", terms.len());
+        // identical sheets: edges over parallel edges, mollified (their gradient checked too)
+        assert!(!terms.mollified.is_empty());
         let mut force = vec![Vec3::ZERO; y.len()];
         terms.add_forces(&model, &mut force);
         let mut energy_at = |x: &[Vec3]| {
@@ -550,6 +634,65 @@ mod tests {
             let random = wave(y.len(), 31 * seed, [1.3, 2.1, 0.7]);
             assert!(quadratic(product, &random) >= 0.0);
         }
+    }
+
+    /// IPC's mollifier: 0 for parallel edges, 1 (and absent) from the threshold on, C¹ there,
+    /// and its gradient that of `m(s(x))` by finite differences; vertex–triangle pairs have none.
+    #[test]
+    fn the_mollifier_fades_parallel_edges_smoothly() {
+        let rest = vec![
+            Vec3::new(0.0, 0.0, 0.0),
+            Vec3::new(0.01, 0.0, 0.0),
+            Vec3::new(0.0, 0.002, 0.0),
+            Vec3::new(0.01, 0.002, 0.0),
+        ];
+        let pair = ContactPair {
+            kind: PairKind::EdgeEdge,
+            vertices: [0, 1, 2, 3],
+            barrier: barrier(),
+            friction: 0.0,
+            weight: 1.0,
+        };
+        // edge b turned by θ about y in its plane: s = ‖e_a × e_b‖² = (1e-4 sin θ)²
+        let at = |theta: Real| {
+            let mut x = [rest[0], rest[1], rest[2], rest[3]];
+            x[3] = x[2] + Vec3::new(theta.cos(), 0.0, theta.sin()) * 0.01;
+            x
+        };
+        let (m0, g0) = mollifier(&pair, &at(0.0), &rest).unwrap();
+        assert_eq!(m0, 0.0);
+        assert!(g0.iter().all(|g| g.length() == 0.0));
+        // the threshold: sin² θ = 1e-3
+        let edge = 1e-3_f64.sqrt().asin();
+        assert!(mollifier(&pair, &at(edge * 1.0001), &rest).is_none());
+        let (below, _) = mollifier(&pair, &at(edge * 0.9999), &rest).unwrap();
+        assert!((below - 1.0).abs() < 1e-7, "{below}");
+        let m = |x: &[Vec3; 4]| mollifier(&pair, x, &rest).map_or(1.0, |(m, _)| m);
+        for theta in [0.3 * edge, 0.7 * edge, 0.99 * edge] {
+            let x = at(theta);
+            let (value, gradient) = mollifier(&pair, &x, &rest).unwrap();
+            assert!(value > 0.0 && value < 1.0);
+            let largest = gradient.iter().map(|g| g.length()).fold(0.0, Real::max);
+            for v in 0..4 {
+                for axis in 0..3 {
+                    let step = 1e-9;
+                    let (mut p, mut q) = (x, x);
+                    p[v][axis] += step;
+                    q[v][axis] -= step;
+                    let fd = (m(&p) - m(&q)) / (2.0 * step);
+                    assert!(
+                        (fd - gradient[v][axis]).abs() <= 1e-5 * largest,
+                        "θ {theta}, vertex {v} axis {axis}: {fd} vs {}",
+                        gradient[v][axis]
+                    );
+                }
+            }
+        }
+        let triangle = ContactPair {
+            kind: PairKind::VertexTriangle,
+            ..pair
+        };
+        assert!(mollifier(&triangle, &at(0.0), &rest).is_none());
     }
 
     #[test]
