@@ -27,8 +27,13 @@
 //!   1.6e-8 m apart). An edge–edge pair's energy is `m(s) κ Ψ_N(d)` with `s = ‖e_a × e_b‖²`,
 //!   `m(s) = 2 s/ε − s²/ε²` below `ε = 10⁻³ ‖ē_a‖² ‖ē_b‖²` (rest lengths; C¹ at ε) and 1
 //!   above: it fades out below ~1.8°, where the point–triangle pairs of the same vertices
-//!   carry the contact. Its gradient adds `κ Ψ_N m′(s) ∂s/∂y`; the Hessian keeps the
-//!   Gauss–Newton part scaled by `m` (the mollifier's own terms, indefinite, are left out).
+//!   carry the contact. Its gradient adds `κ Ψ_N m′(s) ∂s/∂y`; the Hessian is the
+//!   Gauss–Newton part scaled by `m` plus `2 κ Ψ_N m′ J_uᵀ J_u` (`u = e_a × e_b`, `s = ‖u‖²`:
+//!   the Gauss–Newton part of `κ Ψ_N m′ ∇²s`, PSD); the rest (`m″ < 0`, the cross terms
+//!   `m′ Ψ′`) is left out. Without the `J_u` term the mollifier's push, which turns the edges
+//!   towards parallel, was missing from the model: in the twisted tube, whose folds turn edges
+//!   through parallel, frames 44–47 had 106 of 136 steps at the cap (19 without the
+//!   mollifier, 18 with the term).
 //! - Certified iterates: the Newton start is clamped from the step's start
 //!   ([`SelfContact::newton_start`]); a line-search trial is only evaluated when the additive
 //!   CCD finds no pair reaching the clamp's floor on the segment from the current iterate
@@ -67,10 +72,40 @@ pub struct ContactBarrier {
     first: Vec<Real>,
     /// `m_p κ_p Ψ″(d_p)` (≥ 0).
     second: Vec<Real>,
-    /// The mollified pairs: index into `pairs` and `κ Ψ m′(s) ∂s/∂y_k` at their vertices.
-    mollified: Vec<(u32, [Vec3; 4])>,
+    /// The mollified pairs (module docs).
+    mollified: Vec<MollifiedPair>,
     /// `Σ m_p κ_p Ψ(d_p)`.
     pub energy: Real,
+}
+
+/// A mollified pair of a [`ContactBarrier`]: its index, the mollifier's force term
+/// `κ Ψ m′(s) ∂s/∂y_k`, and for its Hessian term `2 κ Ψ m′ J_uᵀ J_u` (the Gauss–Newton part of
+/// `κ Ψ m′ ∇²s`, `s = ‖u‖²`, `u = e_a × e_b`) the weight and the edges.
+#[derive(Clone, Copy, Debug)]
+struct MollifiedPair {
+    pair: u32,
+    gradient: [Vec3; 4],
+    weight: Real,
+    edges: [Vec3; 2],
+}
+
+impl MollifiedPair {
+    /// `w J_uᵀ J_u δ` at the edges' vertices for vertex displacements `δ` (`[a0, a1, b0, b1]`).
+    fn product(&self, d: [Vec3; 4]) -> [Vec3; 4] {
+        let [ea, eb] = self.edges;
+        let du = (d[1] - d[0]).cross(eb) + ea.cross(d[3] - d[2]);
+        let (ga, gb) = (eb.cross(du) * self.weight, du.cross(ea) * self.weight);
+        [-ga, ga, -gb, gb]
+    }
+
+    /// The diagonal 3×3 blocks of that term: `w [e_b]×ᵀ[e_b]×` at a's vertices, `w [e_a]×ᵀ[e_a]×`
+    /// at b's.
+    fn blocks(&self) -> [Sym3; 4] {
+        let cross_square =
+            |e: Vec3| (Sym3::from_scale(e.length_squared()) - Sym3::outer_self(e)) * self.weight;
+        let (a, b) = (cross_square(self.edges[1]), cross_square(self.edges[0]));
+        [a, a, b, b]
+    }
 }
 
 /// IPC's mollifier threshold, a fraction of `‖ē_a‖² ‖ē_b‖²` (module docs).
@@ -79,6 +114,15 @@ const MOLLIFIER_FRACTION: Real = 1e-3;
 /// The mollifier of an edge–edge pair at `x = [a0, a1, b0, b1]` (module docs): `m(s)` and
 /// `m′(s) ∂s/∂x_k`, or None where it is 1 (vertex–triangle pairs, edges at an angle).
 pub fn mollifier(p: &ContactPair, x: &[Vec3; 4], rest: &[Vec3]) -> Option<(Real, [Vec3; 4])> {
+    mollifier_terms(p, x, rest).map(|(m, gradient, _)| (m, gradient))
+}
+
+/// [`mollifier`] and `m′(s)`.
+fn mollifier_terms(
+    p: &ContactPair,
+    x: &[Vec3; 4],
+    rest: &[Vec3],
+) -> Option<(Real, [Vec3; 4], Real)> {
     if p.kind != PairKind::EdgeEdge {
         return None;
     }
@@ -95,7 +139,7 @@ pub fn mollifier(p: &ContactPair, x: &[Vec3; 4], rest: &[Vec3]) -> Option<(Real,
     let dm = 2.0 * (1.0 - r) / threshold;
     // ∂s/∂e_a = 2 e_b × u, ∂s/∂e_b = 2 u × e_a
     let (da, db) = (eb.cross(u) * (2.0 * dm), u.cross(ea) * (2.0 * dm));
-    Some((m, [-da, da, -db, db]))
+    Some((m, [-da, da, -db, db], dm))
 }
 
 /// `m κ Ψ_N` of a pair at `y` (the mollifier of [`mollifier`]; `psi` = `κ Ψ_N(d)`).
@@ -172,8 +216,8 @@ impl ContactBarrier {
                 }
             }
         }
-        for (k, gradient) in &self.mollified {
-            for (&v, d) in self.pairs[*k as usize].vertices.iter().zip(gradient) {
+        for m in &self.mollified {
+            for (&v, d) in self.pairs[m.pair as usize].vertices.iter().zip(&m.gradient) {
                 if !model.kinematic[v as usize] {
                     r[v as usize] -= *d;
                 }
@@ -191,6 +235,13 @@ impl ContactBarrier {
             for (&v, &c) in p.vertices.iter().zip(&g.coefficients) {
                 if !model.kinematic[v as usize] {
                     blocks[v as usize] += nn * (second * c * c);
+                }
+            }
+        }
+        for m in &self.mollified {
+            for (&v, b) in self.pairs[m.pair as usize].vertices.iter().zip(m.blocks()) {
+                if !model.kinematic[v as usize] {
+                    blocks[v as usize] += b;
                 }
             }
         }
@@ -214,6 +265,16 @@ impl ContactBarrier {
             for (&v, &c) in pair.vertices.iter().zip(&g.coefficients) {
                 if free(v) {
                     hp[v as usize] += g.normal * (scale * c);
+                }
+            }
+        }
+        for m in &self.mollified {
+            let vertices = self.pairs[m.pair as usize].vertices;
+            let free = |v: u32| !model.kinematic[v as usize];
+            let d = vertices.map(|v| if free(v) { p[v as usize] } else { Vec3::ZERO });
+            for (&v, h) in vertices.iter().zip(m.product(d)) {
+                if free(v) {
+                    hp[v as usize] += h;
                 }
             }
         }
@@ -369,7 +430,7 @@ impl SelfContact {
             Real,
             Real,
             Real,
-            Option<[Vec3; 4]>,
+            Option<MollifiedPair>,
         );
         let terms: Vec<Term> = near
             .par_iter()
@@ -382,11 +443,17 @@ impl SelfContact {
                 let k = kappa(model, &p);
                 let (energy, first, second) = newton_pair_terms(&p.barrier, g.distance);
                 let (energy, first, second) = (k * energy, k * first, k * second);
-                Some(match mollifier(&p, &p.gather(y), rest) {
+                let x = p.gather(y);
+                Some(match mollifier_terms(&p, &x, rest) {
                     None => (p, g, first, second, energy, None),
-                    Some((m, dm)) => {
-                        let gradient = dm.map(|d| d * energy);
-                        (p, g, m * first, m * second, m * energy, Some(gradient))
+                    Some((m, dm, slope)) => {
+                        let mollified = MollifiedPair {
+                            pair: 0,
+                            gradient: dm.map(|d| d * energy),
+                            weight: 2.0 * energy * slope,
+                            edges: [x[1] - x[0], x[3] - x[2]],
+                        };
+                        (p, g, m * first, m * second, m * energy, Some(mollified))
                     }
                 })
             })
@@ -398,8 +465,11 @@ impl SelfContact {
         out.mollified.clear();
         out.energy = 0.0;
         for (p, g, first, second, energy, mollified) in terms {
-            if let Some(gradient) = mollified {
-                out.mollified.push((out.pairs.len() as u32, gradient));
+            if let Some(mollified) = mollified {
+                out.mollified.push(MollifiedPair {
+                    pair: out.pairs.len() as u32,
+                    ..mollified
+                });
             }
             out.pairs.push(p);
             out.geometry.push(g);
@@ -634,6 +704,24 @@ mod tests {
             let random = wave(y.len(), 31 * seed, [1.3, 2.1, 0.7]);
             assert!(quadratic(product, &random) >= 0.0);
         }
+        // the preconditioner's blocks are the product's diagonal blocks (mollified pairs'
+        // J_uᵀ J_u term included)
+        let mut blocks = vec![Sym3::ZERO; y.len()];
+        terms.add_blocks(&model, &mut blocks);
+        let mut checked = 0;
+        for v in (0..y.len()).filter(|&v| blocks[v] != Sym3::ZERO) {
+            for e in Vec3::AXES {
+                let mut unit = vec![Vec3::ZERO; y.len()];
+                unit[v] = e;
+                let mut hv = vec![Vec3::ZERO; y.len()];
+                terms.add_product(&model, &unit, &mut hv);
+                let expected = blocks[v] * e;
+                let scale = expected.length().max(hv[v].length()).max(1e-300);
+                assert!((hv[v] - expected).length() <= 1e-12 * scale, "vertex {v}");
+            }
+            checked += 1;
+        }
+        assert!(checked > 10);
     }
 
     /// IPC's mollifier: 0 for parallel edges, 1 (and absent) from the threshold on, C¹ there,
