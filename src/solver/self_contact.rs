@@ -72,7 +72,7 @@ pub struct SelfContact {
     safe_epoch: u64,
     /// `newton-pcg`'s last line-search trial: its pairs within reach and their distances, which
     /// become measured clearances when the trial is accepted (`newton_accept`).
-    pub(super) trial_distances: Option<Vec<(u32, Real)>>,
+    trial_distances: Option<Vec<(u32, Real)>>,
     /// Per vertex: `drift` + distance from `safe` to the proposal being filtered.
     reach_bound: Vec<Real>,
     /// `G`: at the last full filter, the smallest `bound − (reach + slack)` over all pairs;
@@ -197,10 +197,10 @@ fn frame_spread(shifts: &[Vec3]) -> Real {
         .fold(0.0, Real::max)
 }
 
-/// Keeps the elements `i` of `v` with `kept[i]`, in order.
 /// `measured_epoch` of a pair not measured at the current `safe`.
 const STALE: u64 = u64::MAX;
 
+/// Keeps the elements `i` of `v` with `kept[i]`, in order.
 fn retain_kept<T>(v: &mut Vec<T>, kept: &[bool]) {
     let mut k = kept.iter();
     v.retain(|_| *k.next().unwrap_or(&false));
@@ -637,9 +637,7 @@ impl SelfContact {
                 live.push(i);
                 continue;
             };
-            self.clearance[k] = d;
-            self.drift_at_clearance[k] = at;
-            self.measured_epoch[k] = epoch;
+            self.set_clearance(k, d, at);
             if d + at - drift_of(&self.pairs[k], &self.reach_bound) <= distance(&self.pairs[k]) {
                 live.push(i);
             }
@@ -683,10 +681,15 @@ impl SelfContact {
     fn record_clearances(&mut self, measured: &[(u32, Real)]) {
         for &(i, d) in measured {
             let k = i as usize;
-            self.clearance[k] = d;
-            self.drift_at_clearance[k] = drift_of(&self.pairs[k], &self.drift);
-            self.measured_epoch[k] = self.safe_epoch;
+            self.set_clearance(k, d, drift_of(&self.pairs[k], &self.drift));
         }
+    }
+
+    /// Pair `k`'s distance `d` measured at the current `safe`, with its vertices' drift `at`.
+    fn set_clearance(&mut self, k: usize, d: Real, at: Real) {
+        self.clearance[k] = d;
+        self.drift_at_clearance[k] = at;
+        self.measured_epoch[k] = self.safe_epoch;
     }
 
     /// Clamps `y` from `safe`; a certified result becomes the new `safe`.

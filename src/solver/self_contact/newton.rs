@@ -111,43 +111,54 @@ impl MollifiedPair {
 /// IPC's mollifier threshold, a fraction of `‖ē_a‖² ‖ē_b‖²` (module docs).
 const MOLLIFIER_FRACTION: Real = 1e-3;
 
-/// The mollifier of an edge–edge pair at `x = [a0, a1, b0, b1]` (module docs): `m(s)` and
-/// `m′(s) ∂s/∂x_k`, or None where it is 1 (vertex–triangle pairs, edges at an angle).
-pub fn mollifier(p: &ContactPair, x: &[Vec3; 4], rest: &[Vec3]) -> Option<(Real, [Vec3; 4])> {
-    mollifier_terms(p, x, rest).map(|(m, gradient, _)| (m, gradient))
+/// The mollifier of an edge–edge pair at its positions (module docs).
+#[derive(Clone, Copy, Debug)]
+pub struct Mollifier {
+    /// `m(s)`.
+    pub value: Real,
+    /// `m′(s)`.
+    pub slope: Real,
+    /// `u = e_a × e_b` and the edges `[e_a, e_b]`.
+    u: Vec3,
+    edges: [Vec3; 2],
 }
 
-/// [`mollifier`] and `m′(s)`.
-fn mollifier_terms(
-    p: &ContactPair,
-    x: &[Vec3; 4],
-    rest: &[Vec3],
-) -> Option<(Real, [Vec3; 4], Real)> {
-    if p.kind != PairKind::EdgeEdge {
-        return None;
+impl Mollifier {
+    /// The mollifier at `x = [a0, a1, b0, b1]`, or None where it is 1 (vertex–triangle pairs,
+    /// edges at an angle).
+    pub fn at(p: &ContactPair, x: &[Vec3; 4], rest: &[Vec3]) -> Option<Mollifier> {
+        if p.kind != PairKind::EdgeEdge {
+            return None;
+        }
+        let [a0, a1, b0, b1] = p.vertices.map(|v| rest[v as usize]);
+        let threshold =
+            MOLLIFIER_FRACTION * (a1 - a0).length_squared() * (b1 - b0).length_squared();
+        let edges = [x[1] - x[0], x[3] - x[2]];
+        let u = edges[0].cross(edges[1]);
+        let s = u.length_squared();
+        if s >= threshold {
+            return None;
+        }
+        let r = s / threshold;
+        Some(Mollifier {
+            value: r * (2.0 - r),
+            slope: 2.0 * (1.0 - r) / threshold,
+            u,
+            edges,
+        })
     }
-    let [a0, a1, b0, b1] = p.vertices.map(|v| rest[v as usize]);
-    let threshold = MOLLIFIER_FRACTION * (a1 - a0).length_squared() * (b1 - b0).length_squared();
-    let (ea, eb) = (x[1] - x[0], x[3] - x[2]);
-    let u = ea.cross(eb);
-    let s = u.length_squared();
-    if s >= threshold {
-        return None;
+
+    /// `m′(s) ∂s/∂x_k` (`∂s/∂e_a = 2 e_b × u`, `∂s/∂e_b = 2 u × e_a`).
+    pub fn gradient(&self) -> [Vec3; 4] {
+        let ([ea, eb], u, w) = (self.edges, self.u, 2.0 * self.slope);
+        let (da, db) = (eb.cross(u) * w, u.cross(ea) * w);
+        [-da, da, -db, db]
     }
-    let r = s / threshold;
-    let m = r * (2.0 - r);
-    let dm = 2.0 * (1.0 - r) / threshold;
-    // ∂s/∂e_a = 2 e_b × u, ∂s/∂e_b = 2 u × e_a
-    let (da, db) = (eb.cross(u) * (2.0 * dm), u.cross(ea) * (2.0 * dm));
-    Some((m, [-da, da, -db, db], dm))
 }
 
-/// `m κ Ψ_N` of a pair at `y` (the mollifier of [`mollifier`]; `psi` = `κ Ψ_N(d)`).
+/// `m κ Ψ_N` of a pair at `y` (`psi` = `κ Ψ_N(d)`; [`Mollifier`]).
 fn mollified_energy(p: &ContactPair, y: &[Vec3], rest: &[Vec3], psi: Real) -> Real {
-    match mollifier(p, &p.gather(y), rest) {
-        Some((m, _)) => m * psi,
-        None => psi,
-    }
+    Mollifier::at(p, &p.gather(y), rest).map_or(psi, |m| m.value * psi)
 }
 
 /// Where `Ψ_N`'s inner barrier is singular, and where its Taylor continuation starts, as
@@ -443,17 +454,17 @@ impl SelfContact {
                 let k = kappa(model, &p);
                 let (energy, first, second) = newton_pair_terms(&p.barrier, g.distance);
                 let (energy, first, second) = (k * energy, k * first, k * second);
-                let x = p.gather(y);
-                Some(match mollifier_terms(&p, &x, rest) {
+                Some(match Mollifier::at(&p, &p.gather(y), rest) {
                     None => (p, g, first, second, energy, None),
-                    Some((m, dm, slope)) => {
+                    Some(m) => {
                         let mollified = MollifiedPair {
-                            pair: 0,
-                            gradient: dm.map(|d| d * energy),
-                            weight: 2.0 * energy * slope,
-                            edges: [x[1] - x[0], x[3] - x[2]],
+                            pair: 0, // set once the pair's place in `out` is known
+                            gradient: m.gradient().map(|d| d * energy),
+                            weight: 2.0 * energy * m.slope,
+                            edges: m.edges,
                         };
-                        (p, g, m * first, m * second, m * energy, Some(mollified))
+                        let v = m.value;
+                        (p, g, v * first, v * second, v * energy, Some(mollified))
                     }
                 })
             })
@@ -465,11 +476,9 @@ impl SelfContact {
         out.mollified.clear();
         out.energy = 0.0;
         for (p, g, first, second, energy, mollified) in terms {
-            if let Some(mollified) = mollified {
-                out.mollified.push(MollifiedPair {
-                    pair: out.pairs.len() as u32,
-                    ..mollified
-                });
+            if let Some(mut mollified) = mollified {
+                mollified.pair = out.pairs.len() as u32;
+                out.mollified.push(mollified);
             }
             out.pairs.push(p);
             out.geometry.push(g);
@@ -722,6 +731,11 @@ mod tests {
             checked += 1;
         }
         assert!(checked > 10);
+    }
+
+    /// `(m, m′ ∂s/∂x)`, or None where the mollifier is 1.
+    fn mollifier(p: &ContactPair, x: &[Vec3; 4], rest: &[Vec3]) -> Option<(Real, [Vec3; 4])> {
+        Mollifier::at(p, x, rest).map(|m| (m.value, m.gradient()))
     }
 
     /// IPC's mollifier: 0 for parallel edges, 1 (and absent) from the threshold on, C¹ there,
