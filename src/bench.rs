@@ -236,6 +236,14 @@ pub struct SceneBench {
     pub local_ms: Real,
     /// The rest of the step (prediction, obstacle projection, velocities) [ms per 1/60 s].
     pub other_ms: Real,
+    /// Of `global_ms`, `newton-pcg`'s assembly and multigrid set-up [ms per 1/60 s].
+    pub assembly_ms: Real,
+    /// Of `global_ms`, `newton-pcg`'s CG solves [ms per 1/60 s].
+    pub linear_solve_ms: Real,
+    /// Of `linear_solve_ms`, the preconditioner [ms per 1/60 s].
+    pub preconditioner_ms: Real,
+    /// Of `global_ms`, `newton-pcg`'s pass A at iterates and trials [ms per 1/60 s].
+    pub elastic_ms: Real,
     /// Global iterations per step (mean).
     pub iterations_per_step: Real,
     /// CG iterations per global iteration (mean; 0 for methods without a linear solve).
@@ -327,6 +335,10 @@ pub fn bench_scene(
         ccd_ms: per_frame(timings.ccd),
         local_ms: per_frame(timings.local),
         other_ms: per_frame((wall - phases).max(0.0)),
+        assembly_ms: per_frame(timings.assembly),
+        linear_solve_ms: per_frame(timings.linear_solve),
+        preconditioner_ms: per_frame(timings.preconditioner),
+        elastic_ms: per_frame(timings.elastic),
         iterations_per_step: iterations as Real / steps as Real,
         linear_per_iteration: linear as Real / iterations.max(1) as Real,
         contact_pairs_mean: pairs_sum as Real / steps as Real,

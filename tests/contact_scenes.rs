@@ -198,6 +198,22 @@ fn cli_certify_flag_and_scene_benchmark() {
         "{v}"
     );
     assert!(v["iterations_per_step"].as_f64().unwrap() >= 1.0);
+    // newton-pcg's parts of the global step (multigrid at cloth-over-ball), within the global
+    // step and the CG solves; a free-falling frame needs no CG (its extrapolated start solves
+    // each step), so the linear solve's parts are timed where CG ran
+    let ms = |k: &str| v[k].as_f64().unwrap();
+    let newton = ms("assembly_ms") + ms("linear_solve_ms") + ms("elastic_ms");
+    assert!(ms("elastic_ms") > 0.0, "{v}");
+    if ms("linear_per_iteration") > 0.0 {
+        assert!(
+            ms("assembly_ms") > 0.0 && ms("preconditioner_ms") > 0.0,
+            "{v}"
+        );
+    }
+    assert!(
+        newton <= ms("global_ms") && ms("preconditioner_ms") <= ms("linear_solve_ms"),
+        "{v}"
+    );
     let o = pericloth_cli().args(["bench", "--json"]).output().unwrap();
     assert!(!o.status.success());
     let _ = std::fs::remove_dir_all(&dir);

@@ -362,6 +362,22 @@ fn stencil_blocks(
     // only differences of positions, so a common translation of the stencil moves nothing and
     // each row's blocks sum to zero (one response in |S_i| saved)
     let first = if diagonal_only { 0 } else { 1 };
+    // per stencil row (a bond i → b): its reverse bond's rest vector and weight, `y_b − y_i`
+    // weighted, and the wings' difference of y (the same for every column)
+    let rows_of = |row: usize| {
+        let k = bonds.start + row - 1;
+        let (b, back) = (model.bond_neighbor[k] as usize, reverse_bond[k] as usize);
+        let w = model.bond_weight_back[back];
+        let wings = model.bond_wings[back];
+        (
+            model.bond_rest[back],
+            w,
+            (y[b] - yi) * w,
+            wing_difference(y, i, wings),
+            wings,
+        )
+    };
+    let g_n = neighbors[i].normal_gradient; // pass A's ∂W_i/∂N_i
     for column in first..s {
         // the fans' part of dN for a unit move of the stencil vertex: dN = e × g
         let g = if column == 0 {
@@ -378,6 +394,22 @@ fn stencil_blocks(
                 }
             }
             g
+        };
+        // the unit move at the stencil vertex `u`, as `product_gather`'s second derivative of
+        // N reads it (fans' and wings' differences of v)
+        let u = if column == 0 {
+            i as u32
+        } else {
+            model.bond_neighbor[bonds.start + column - 1]
+        };
+        // rows: the diagonal block alone, or (the Gauss–Newton Hessian being symmetric) the
+        // rows from the column's on, the others filled as transposes below
+        let rows = if !diagonal_only {
+            column..s
+        } else if column == 0 {
+            0..0
+        } else {
+            column..column + 1
         };
         for (d, e) in Vec3::AXES.into_iter().enumerate() {
             let inputs = if column == 0 {
@@ -406,31 +438,14 @@ fn stencil_blocks(
                 }
             };
             let t = product_response(model, h, &neighbors[i], &inputs, i);
-            // the unit move at the stencil vertex `u`, as `product_gather`'s second derivative
-            // of N reads it (fans' and wings' differences of v)
-            let u = if column == 0 {
-                i as u32
-            } else {
-                model.bond_neighbor[bonds.start + column - 1]
-            };
             let unit = |k: u32| if k == u { e } else { Vec3::ZERO };
-            let fans = fan_difference(model, unit, i);
-            let g_n = neighbors[i].normal_gradient; // pass A's ∂W_i/∂N_i
             if !diagonal_only || column == 0 {
+                let fans = fan_difference(model, unit, i);
                 *out[column].col_mut(d) = t.neighbor.self_gradient + fans.cross(g_n);
             }
             let n = &t.neighbor;
-            let rows = if !diagonal_only {
-                1..s
-            } else if column == 0 {
-                0..0
-            } else {
-                column..column + 1
-            };
-            for row in rows {
-                let b = model.bond_neighbor[bonds.start + row - 1] as usize;
-                let back = reverse_bond[bonds.start + row - 1] as usize;
-                let (rest, w) = (model.bond_rest[back], model.bond_weight_back[back]);
+            for row in rows.clone() {
+                let (rest, w, dy, wy, wings) = rows_of(row);
                 // v_b − v_i of the unit move
                 let dv = match column {
                     0 => -e,
@@ -440,15 +455,20 @@ fn stencil_blocks(
                 // as `product_gather` gathers vertex i's terms at b (through M_i and the
                 // residual r̃_ib, the normal N_i, and X_i)
                 let gathered = through_bond(n, rest, w, dv)
-                    + wing_difference(y, i, model.bond_wings[back]).cross(n.normal_gradient)
-                    + wing_difference_of(unit, i, model.bond_wings[back]).cross(g_n)
-                    + t.residual_matrix * ((y[b] - yi) * w);
+                    + wy.cross(n.normal_gradient)
+                    + wing_difference_of(unit, i, wings).cross(g_n)
+                    + t.residual_matrix * dy;
                 let at = if diagonal_only { row } else { row * s + column };
                 *out[at].col_mut(d) = gathered;
             }
         }
     }
     if !diagonal_only {
+        for column in 1..s {
+            for row in column + 1..s {
+                out[column * s + row] = out[row * s + column].transpose();
+            }
+        }
         for row in out.chunks_exact_mut(s) {
             row[0] = -row[1..].iter().fold(Mat3::ZERO, |a, b| a + *b);
         }

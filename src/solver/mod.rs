@@ -201,6 +201,15 @@ pub struct StepTimings {
     pub ccd: Real,
     /// The barrier gradient descent of the local step, and friction.
     pub local: Real,
+    /// Of `global`, `newton-pcg`'s assembly of `M + h² H` and the multigrid set-up on it.
+    pub assembly: Real,
+    /// Of `global`, `newton-pcg`'s CG solves (products, preconditioner, vector updates).
+    pub linear_solve: Real,
+    /// Of `linear_solve`, the preconditioner (multigrid cycles or block inverses).
+    pub preconditioner: Real,
+    /// Of `global`, `newton-pcg`'s pass A (SVD, stresses, Hessian data) at the iterates and
+    /// the line search's trials.
+    pub elastic: Real,
 }
 
 impl std::ops::AddAssign for StepTimings {
@@ -209,6 +218,10 @@ impl std::ops::AddAssign for StepTimings {
         self.broad_phase += o.broad_phase;
         self.ccd += o.ccd;
         self.local += o.local;
+        self.assembly += o.assembly;
+        self.linear_solve += o.linear_solve;
+        self.preconditioner += o.preconditioner;
+        self.elastic += o.elastic;
     }
 }
 
@@ -448,6 +461,11 @@ impl Solver {
         state.positions.copy_from_slice(&self.iterate);
         state.time = t1;
         timings.global += begin;
+        let phases = &self.newton.phases;
+        timings.assembly = phases.assembly;
+        timings.linear_solve = phases.linear_solve;
+        timings.preconditioner = phases.preconditioner;
+        timings.elastic = phases.elastic;
         report.timings = timings;
         report.linear_iterations = self.linear_iterations;
         Ok(report)

@@ -38,6 +38,7 @@ use super::{free_count, max_change, max_or_nan, residual_and_block, Solver, CHUN
 use crate::math::{Real, Sym3, Vec3};
 use crate::model::{Model, State};
 use rayon::prelude::*;
+use std::time::Instant;
 
 /// Most CG iterations per Newton step.
 const MAX_CG: usize = 200;
@@ -106,6 +107,17 @@ pub struct NewtonScratch {
     /// CG is preconditioned by the cycle and its product is the assembled matrix (module docs);
     /// else the product is matrix-free.
     multigrid_active: bool,
+    /// This step's time in the Newton phases (`StepTimings`' parts of the global step).
+    pub(super) phases: NewtonPhases,
+}
+
+/// Seconds of one step in `newton-pcg`'s phases (module docs; `super::StepTimings`).
+#[derive(Clone, Copy, Debug, Default)]
+pub(super) struct NewtonPhases {
+    pub assembly: Real,
+    pub linear_solve: Real,
+    pub preconditioner: Real,
+    pub elastic: Real,
 }
 
 impl NewtonScratch {
@@ -144,6 +156,7 @@ impl NewtonScratch {
             assembly: None,
             multigrid: None,
             multigrid_active: false,
+            phases: NewtonPhases::default(),
         };
     }
 
@@ -151,6 +164,7 @@ impl NewtonScratch {
     pub fn begin_step(&mut self) {
         self.projected = false;
         self.multigrid_active = false;
+        self.phases = NewtonPhases::default();
         self.lag_pending = true;
         self.terms_at.clear();
         self.residual_at_terms = None;
@@ -273,6 +287,7 @@ impl Solver {
         // pass A at the iterate, unless the accepted trial of the last iteration is it
         if s.terms_at.as_slice() != self.iterate.as_slice() {
             obstacle_barrier::terms(model, &frames, &self.iterate, &s.lags, h, &mut s.obstacle);
+            let clock = Instant::now();
             newton_pass_a(
                 model,
                 &self.iterate,
@@ -281,6 +296,7 @@ impl Solver {
                 &mut s.hessian,
                 &mut s.energy,
             );
+            s.phases.elastic += clock.elapsed().as_secs_f64();
             if s.projected {
                 project(&mut s.hessian);
             }
@@ -368,6 +384,7 @@ impl Solver {
         // not positive definite (the twist modes' negative stiffness outweighing the mass) is
         // solved again with ℍ projected, for the rest of the step
         let eta = (0.3 * self.params.force_tolerance / worst).clamp(FORCING, 0.5);
+        let (clock, assembly_before) = (Instant::now(), s.phases.assembly);
         while !self.conjugate_gradient(s, model, h2, eta * worst) && !s.projected {
             s.projected = true;
             project(&mut s.hessian);
@@ -375,6 +392,9 @@ impl Solver {
                 self.set_up_multigrid(s, model, h2);
             }
         }
+        // (a set-up inside counts as assembly, not twice)
+        s.phases.linear_solve +=
+            clock.elapsed().as_secs_f64() - (s.phases.assembly - assembly_before);
         if s.x.iter().all(|d| *d == Vec3::ZERO) {
             s.x.copy_from_slice(&s.z); // no CG step taken: the preconditioned residual
         }
@@ -416,6 +436,7 @@ impl Solver {
                 },
             };
             obstacle_barrier::terms(model, &frames, &s.trial, &s.lags, h, &mut s.trial_obstacle);
+            let clock = Instant::now();
             newton_pass_a(
                 model,
                 &s.trial,
@@ -424,6 +445,7 @@ impl Solver {
                 &mut s.trial_hessian,
                 &mut s.trial_energy,
             );
+            s.phases.elastic += clock.elapsed().as_secs_f64();
             let (change, size) = potential_change(
                 model,
                 (inertia, predicted, h2),
@@ -529,6 +551,7 @@ impl Solver {
     /// iterate's diagonal blocks of the obstacles and self-contact (which the product takes
     /// afresh at every iterate), for the rest of the step.
     fn set_up_multigrid(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
+        let clock = Instant::now();
         let (inertia, y, neighbors) = (&self.inertia, &self.iterate, &self.neighbor_terms);
         let assembly = s.assembly.get_or_insert_with(|| Assembly::new(model));
         assembly.assemble(model, inertia, y, &s.hessian, neighbors, h2);
@@ -544,6 +567,7 @@ impl Solver {
             }
         });
         s.multigrid_active = true;
+        s.phases.assembly += clock.elapsed().as_secs_f64();
     }
 
     /// `hp = (M + h² (H + H_obstacles)) p` (kinematic rows zero); where the step's system is
@@ -654,15 +678,17 @@ fn largest_relative(model: &Model, r: &[Vec3], h2: Real) -> Real {
 
 /// `z = B r`: one multigrid cycle, or `D⁻¹ r`.
 fn apply_preconditioner(s: &mut NewtonScratch) {
+    let clock = Instant::now();
     let multigrid = s.multigrid.as_mut().filter(|_| s.multigrid_active);
     if let (Some(multigrid), Some(assembly)) = (multigrid, s.assembly.as_ref()) {
         multigrid.apply(&assembly.matrix, &s.cg_residual, &mut s.z);
-        return;
+    } else {
+        let (r, dinv) = (&s.cg_residual, &s.preconditioner);
+        s.z.par_iter_mut()
+            .enumerate()
+            .for_each(|(j, z)| *z = dinv[j] * r[j]);
     }
-    let (r, dinv) = (&s.cg_residual, &s.preconditioner);
-    s.z.par_iter_mut()
-        .enumerate()
-        .for_each(|(j, z)| *z = dinv[j] * r[j]);
+    s.phases.preconditioner += clock.elapsed().as_secs_f64();
 }
 
 #[cfg(test)]

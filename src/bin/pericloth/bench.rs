@@ -84,7 +84,7 @@ fn print_header(r: &SceneBench) {
     println!("backend: {}", r.backend);
     println!("ms per simulated frame (1/60 s):");
     println!(
-        "{:>7} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8} {:>11} {:>9} {:>10} {:>8} {:>7} {:>9} {:>10}",
+        "{:>7} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8} {:>11} {:>9} {:>10} {:>8} {:>7} {:>9} {:>10} {:>9} {:>8} {:>8} {:>8}",
         "threads",
         "total",
         "global",
@@ -100,13 +100,17 @@ fn print_header(r: &SceneBench) {
         "clamped",
         "at cap",
         "unsolved",
-        "worst res"
+        "worst res",
+        "assembly",
+        "cg",
+        "precond",
+        "pass A"
     );
 }
 
 fn print_row(r: &SceneBench) {
     println!(
-        "{:>7} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>9.2} {:>8.1} {:>11.1} {:>9} {:>10.0} {:>8} {:>6.0}% {:>8.0}% {:>10.2e}",
+        "{:>7} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>9.2} {:>8.1} {:>11.1} {:>9} {:>10.0} {:>8} {:>6.0}% {:>8.0}% {:>10.2e} {:>9.1} {:>8.1} {:>8.1} {:>8.1}",
         r.threads,
         r.ms_per_frame,
         r.global_ms,
@@ -122,6 +126,10 @@ fn print_row(r: &SceneBench) {
         r.clamped_vertices,
         r.steps_at_cap * 100.0,
         r.steps_unsolved * 100.0,
-        r.force_residual_max
+        r.force_residual_max,
+        r.assembly_ms,
+        r.linear_solve_ms,
+        r.preconditioner_ms,
+        r.elastic_ms
     );
 }
