@@ -385,7 +385,16 @@ impl Solver {
         // solved again with ℍ projected, for the rest of the step
         let eta = (0.3 * self.params.force_tolerance / worst).clamp(FORCING, 0.5);
         let (clock, assembly_before) = (Instant::now(), s.phases.assembly);
-        while !self.conjugate_gradient(s, model, h2, eta * worst) && !s.projected {
+        // the exact contact Hessian first where it is on; a CG that meets a non-positive
+        // curvature with it solves again with the Gauss–Newton one (this iteration only)
+        s.contact.exact_product = s.contact.has_exact();
+        while !self.conjugate_gradient(s, model, h2, eta * worst)
+            && (s.contact.exact_product || !s.projected)
+        {
+            if s.contact.exact_product {
+                s.contact.exact_product = false;
+                continue;
+            }
             s.projected = true;
             project(&mut s.hessian);
             if s.multigrid_active {

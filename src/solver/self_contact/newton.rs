@@ -34,6 +34,22 @@
 //!   towards parallel, was missing from the model: in the twisted tube, whose folds turn edges
 //!   through parallel, frames 44–47 had 106 of 136 steps at the cap (19 without the
 //!   mollifier, 18 with the term).
+//! - `solver.contact.exact_hessian`: the Gauss–Newton Hessian leaves out `κ Ψ′ ∇²d` (and the
+//!   mollifier's cross terms), the curvature of the distance: tangential, of size `|κΨ′|/d`
+//!   for a point over a point or an edge and `|κΨ′|/ℓ` through the rotation of a face or an
+//!   edge of length ℓ. Where many pairs push hard at distances comparable to the edges —
+//!   the shooting shell's impact: 151 pairs on one vertex at 14–30 mm (the reach is 5ξ =
+//!   30.5 mm), pushing with 440 weights — it is a large part of the stiffness, and Newton's
+//!   full steps cut the force residual only by ~0.55 per iteration (the change of the
+//!   contact forces over a step mispredicted by the product: 2.3 weights of 440, the
+//!   elastic part by 5e-3). Adding only the point/edge curvature did not help; the exact
+//!   product does: per pair, the directional derivative of its force by a forward
+//!   difference (step 1e-7 of the positions' scale along the direction; ~1 % off near the
+//!   inner barrier's singularity, where `Ψ‴` is large — a central difference at 1e-8 is
+//!   0.01 % off but made the shell's frames 1.3–1.5× slower for the same convergence), each
+//!   pair in parallel, summed in pair order. The exact Hessian need not be positive: a CG that meets
+//!   a non-positive curvature solves again with the Gauss–Newton product (that Newton
+//!   iteration only). The preconditioner keeps the Gauss–Newton blocks.
 //! - Certified iterates: the Newton start is clamped from the step's start
 //!   ([`SelfContact::newton_start`]); a line-search trial is only evaluated when the additive
 //!   CCD finds no pair reaching the clamp's floor on the segment from the current iterate
@@ -74,8 +90,45 @@ pub struct ContactBarrier {
     second: Vec<Real>,
     /// The mollified pairs (module docs).
     mollified: Vec<MollifiedPair>,
+    /// `solver.contact.exact_hessian`: each pair's positions, rest positions, `κ_p` and force
+    /// there, from which the product differentiates the force (module docs); empty otherwise.
+    bases: Vec<PairBase>,
+    /// Whether [`ContactBarrier::add_product`] applies the exact Hessian (where `bases` is
+    /// filled; the solver turns it off for a CG that met a non-positive curvature).
+    pub exact_product: bool,
     /// `Σ m_p κ_p Ψ(d_p)`.
     pub energy: Real,
+}
+
+/// What the exact product differentiates of one pair (module docs).
+#[derive(Clone, Copy, Debug)]
+struct PairBase {
+    positions: [Vec3; 4],
+    rest: [Vec3; 4],
+    kappa: Real,
+    gradient: [Vec3; 4],
+}
+
+/// `∂(m κ Ψ_N(d))/∂x_k` of pair `p` at its positions `x` (rest positions `rest`): the gradient
+/// that [`ContactBarrier::add_forces`] applies (with the opposite sign), as a function of the
+/// positions alone.
+fn pair_gradient(p: &ContactPair, x: &[Vec3; 4], rest: &[Vec3; 4], kappa: Real) -> [Vec3; 4] {
+    let local = ContactPair {
+        vertices: [0, 1, 2, 3],
+        ..*p
+    };
+    let g = local.geometry(x);
+    if g.distance >= p.barrier.reach() {
+        return [Vec3::ZERO; 4];
+    }
+    let (energy, first, _) = newton_pair_terms(&p.barrier, g.distance);
+    let mut out = g.coefficients.map(|c| g.normal * (kappa * first * c));
+    if let Some(m) = Mollifier::at(&local, x, rest) {
+        for (o, s) in out.iter_mut().zip(m.gradient()) {
+            *o = *o * m.value + s * (kappa * energy);
+        }
+    }
+    out
 }
 
 /// A mollified pair of a [`ContactBarrier`]: its index, the mollifier's force term
@@ -258,8 +311,57 @@ impl ContactBarrier {
         }
     }
 
-    /// `hp += H_contact p` with the Gauss–Newton Hessian (kinematic rows untouched).
+    /// Whether the exact Hessian is available (`solver.contact.exact_hessian`).
+    pub fn has_exact(&self) -> bool {
+        !self.bases.is_empty()
+    }
+
+    /// `hp += H_contact p` with the exact Hessian where [`ContactBarrier::exact_product`] is
+    /// set and available, else the Gauss–Newton one (kinematic rows untouched).
     pub fn add_product(&self, model: &Model, p: &[Vec3], hp: &mut [Vec3]) {
+        if self.exact_product && self.has_exact() {
+            self.add_exact_product(model, p, hp);
+            return;
+        }
+        self.add_gauss_newton_product(model, p, hp);
+    }
+
+    /// `hp += H p` with each pair's force differentiated along `p` (module docs).
+    fn add_exact_product(&self, model: &Model, p: &[Vec3], hp: &mut [Vec3]) {
+        let free = |v: u32| !model.kinematic[v as usize];
+        let terms: Vec<[Vec3; 4]> = self
+            .pairs
+            .par_iter()
+            .zip(self.bases.par_iter())
+            .map(|(pair, b)| {
+                let d = pair
+                    .vertices
+                    .map(|v| if free(v) { p[v as usize] } else { Vec3::ZERO });
+                let size = d.iter().map(|v| v.length()).fold(0.0, Real::max);
+                if size == 0.0 {
+                    return [Vec3::ZERO; 4];
+                }
+                let scale = b.positions.iter().map(|x| x.length()).fold(1e-3, Real::max);
+                let step = 1e-7 * scale / size;
+                let mut moved = b.positions;
+                for (x, d) in moved.iter_mut().zip(d) {
+                    *x += d * step;
+                }
+                let g = pair_gradient(pair, &moved, &b.rest, b.kappa);
+                [0, 1, 2, 3].map(|k| (g[k] - b.gradient[k]) * (1.0 / step))
+            })
+            .collect();
+        for (pair, t) in self.pairs.iter().zip(&terms) {
+            for (&v, t) in pair.vertices.iter().zip(t) {
+                if free(v) {
+                    hp[v as usize] += *t;
+                }
+            }
+        }
+    }
+
+    /// `hp += H_contact p` with the Gauss–Newton Hessian (kinematic rows untouched).
+    fn add_gauss_newton_product(&self, model: &Model, p: &[Vec3], hp: &mut [Vec3]) {
         for ((pair, g), &second) in self.pairs.iter().zip(&self.geometry).zip(&self.second) {
             if second == 0.0 {
                 continue;
@@ -485,6 +587,23 @@ impl SelfContact {
             out.first.push(first);
             out.second.push(second);
             out.energy += energy;
+        }
+        out.bases.clear();
+        if self.params.exact_hessian {
+            out.bases = out
+                .pairs
+                .par_iter()
+                .map(|p| {
+                    let (positions, rest) = (p.gather(y), p.gather(rest));
+                    let kappa = kappa(model, p);
+                    PairBase {
+                        positions,
+                        rest,
+                        kappa,
+                        gradient: pair_gradient(p, &positions, &rest, kappa),
+                    }
+                })
+                .collect();
         }
         self.active_pairs = out.pairs.len();
         self.timings.local += clock.elapsed().as_secs_f64();
@@ -731,6 +850,64 @@ mod tests {
             checked += 1;
         }
         assert!(checked > 10);
+    }
+
+    /// `solver.contact.exact_hessian`: the product is the derivative of the contact forces
+    /// along the direction (central differences of the whole barrier, pairs entering and
+    /// leaving the reach included), where the Gauss–Newton product misses the distance's
+    /// curvature.
+    #[test]
+    fn the_exact_contact_product_is_the_derivative_of_the_forces() {
+        let (model, _, y) = sheets();
+        let params = ContactParams {
+            exact_hessian: true,
+            ..ContactParams::default()
+        };
+        let mut contact = SelfContact::new(&model, &params, 1e-3, false).unwrap();
+        contact.begin_step(&model, &y, &y);
+        let mut terms = ContactBarrier::default();
+        contact.newton_barrier(&model, &y, &mut terms);
+        assert!(terms.has_exact() && terms.len() > 10);
+        let mut forces_at = |x: &[Vec3]| {
+            let mut t = ContactBarrier::default();
+            contact.newton_barrier(&model, x, &mut t);
+            let mut f = vec![Vec3::ZERO; x.len()];
+            t.add_forces(&model, &mut f);
+            f
+        };
+        for seed in 0..3 {
+            let v = wave(y.len(), 17 * seed, [0.9, 1.7, 2.3]);
+            let step = 1e-9;
+            let shifted =
+                |t: Real| -> Vec<Vec3> { y.iter().zip(&v).map(|(y, v)| *y + *v * t).collect() };
+            let (fp, fm) = (forces_at(&shifted(step)), forces_at(&shifted(-step)));
+            // H v = −dF/dt
+            let expected: Vec<Vec3> = fp
+                .iter()
+                .zip(&fm)
+                .map(|(p, m)| -(*p - *m) * (0.5 / step))
+                .collect();
+            let scale = expected.iter().map(|e| e.length()).fold(0.0, Real::max);
+            assert!(scale > 0.0);
+            let mut error = |exact: bool| {
+                terms.exact_product = exact;
+                let mut hv = vec![Vec3::ZERO; y.len()];
+                terms.add_product(&model, &v, &mut hv);
+                hv.iter()
+                    .zip(&expected)
+                    .map(|(a, b)| (*a - *b).length())
+                    .fold(0.0, Real::max)
+                    / scale
+            };
+            let (exact, gauss_newton) = (error(true), error(false));
+            // the product's forward difference is ~1 % off here (module docs), the
+            // Gauss–Newton product 44 %
+            assert!(exact <= 3e-2, "seed {seed}: exact product off by {exact}");
+            assert!(
+                gauss_newton > 10.0 * exact,
+                "seed {seed}: Gauss–Newton {gauss_newton} vs exact {exact}"
+            );
+        }
     }
 
     /// `(m, m′ ∂s/∂x)`, or None where the mollifier is 1.
