@@ -90,8 +90,8 @@ pub struct ContactBarrier {
     second: Vec<Real>,
     /// The mollified pairs (module docs).
     mollified: Vec<MollifiedPair>,
-    /// `solver.contact.exact_hessian`: each pair's positions, rest positions, `κ_p` and force
-    /// there, from which the product differentiates the force (module docs); empty otherwise.
+    /// `solver.contact.exact_hessian`: each pair's positions and the gradient of its energy
+    /// there, from which the product differentiates it (module docs); empty otherwise.
     bases: Vec<PairBase>,
     /// Whether [`ContactBarrier::add_product`] applies the exact Hessian (where `bases` is
     /// filled; the solver turns it off for a CG that met a non-positive curvature).
@@ -104,8 +104,6 @@ pub struct ContactBarrier {
 #[derive(Clone, Copy, Debug)]
 struct PairBase {
     positions: [Vec3; 4],
-    rest: [Vec3; 4],
-    kappa: Real,
     gradient: [Vec3; 4],
 }
 
@@ -347,7 +345,8 @@ impl ContactBarrier {
                 for (x, d) in moved.iter_mut().zip(d) {
                     *x += d * step;
                 }
-                let g = pair_gradient(pair, &moved, &b.rest, b.kappa);
+                let (rest, kappa) = (pair.gather(&model.rest_positions), kappa(model, pair));
+                let g = pair_gradient(pair, &moved, &rest, kappa);
                 [0, 1, 2, 3].map(|k| (g[k] - b.gradient[k]) * (1.0 / step))
             })
             .collect();
@@ -594,13 +593,11 @@ impl SelfContact {
                 .pairs
                 .par_iter()
                 .map(|p| {
-                    let (positions, rest) = (p.gather(y), p.gather(rest));
-                    let kappa = kappa(model, p);
+                    let positions = p.gather(y);
+                    let gradient = pair_gradient(p, &positions, &p.gather(rest), kappa(model, p));
                     PairBase {
                         positions,
-                        rest,
-                        kappa,
-                        gradient: pair_gradient(p, &positions, &rest, kappa),
+                        gradient,
                     }
                 })
                 .collect();
