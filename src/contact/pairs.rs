@@ -20,7 +20,7 @@ use crate::contact::barrier::Barrier;
 use crate::contact::bvh::Bvh;
 use crate::contact::ccd::{edge_edge_ccd, point_triangle_ccd, AccdOptions};
 use crate::contact::certify::unique_edges;
-use crate::contact::distance::{edge_edge_distance, point_triangle_distance};
+use crate::contact::distance::{edge_edge_distance, point_triangle_distance, DistanceCurvature};
 use crate::contact::grid::Aabb;
 use crate::math::{Real, Vec3};
 use crate::model::Model;
@@ -106,6 +106,16 @@ impl ContactPair {
             distance,
             coefficients,
             normal,
+        }
+    }
+
+    /// The distance's Hessian at `x`, to apply to displacements (`contact::distance::curvature`);
+    /// None at distance 0.
+    pub fn curvature(&self, x: &[Vec3]) -> Option<DistanceCurvature> {
+        let p = self.gather(x);
+        match self.kind {
+            PairKind::VertexTriangle => DistanceCurvature::point_triangle(&p),
+            PairKind::EdgeEdge => DistanceCurvature::edge_edge(&p),
         }
     }
 

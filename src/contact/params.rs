@@ -50,12 +50,12 @@ pub struct ContactParams {
     pub margin: Real,
     /// What to do when the input meshes intersect.
     pub initial_intersections: InitialIntersections,
-    /// `newton-pcg`: CG's product takes the pairs' exact Hessian (the directional derivative
-    /// of their forces, by finite differences per pair) instead of its Gauss–Newton part,
-    /// which leaves out `κ Ψ′ ∇²d`: where many pairs push hard at distances comparable to the
-    /// edges, that term is a large part of the contact stiffness and Newton converges only
-    /// linearly (`solver::self_contact::newton`). Each CG product then costs a distance
-    /// evaluation per pair.
+    /// `newton-pcg`: CG's product takes the pairs' exact Hessian (`κ Ψ″ ∇d ∇dᵀ + κ Ψ′ ∇²d` and
+    /// the mollifier's every term, applied analytically per pair) instead of its Gauss–Newton
+    /// part, which leaves out `κ Ψ′ ∇²d`: where many pairs push hard at distances comparable
+    /// to the edges, that term is a large part of the contact stiffness and Newton converges
+    /// only linearly (`solver::self_contact::newton`). Default on; false gives the
+    /// Gauss–Newton product.
     pub exact_hessian: bool,
 }
 
@@ -71,7 +71,7 @@ impl Default for ContactParams {
             toi_threshold: 0.0,
             margin: 0.25,
             initial_intersections: InitialIntersections::Error,
-            exact_hessian: false,
+            exact_hessian: true,
         }
     }
 }

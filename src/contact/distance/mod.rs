@@ -15,11 +15,13 @@
 //! the coordinates even for nearly parallel edges and slivers. No input (zero-length edges,
 //! degenerate triangles, coincident points) produces NaN.
 
+pub mod curvature;
 pub mod edge_edge;
 pub mod point_edge;
 pub mod point_point;
 pub mod point_triangle;
 
+pub use curvature::DistanceCurvature;
 pub use edge_edge::{edge_edge_distance, EdgeEdgeDistance, EdgeEdgeRegion, EdgeFeature};
 pub use point_edge::{point_edge_distance, PointEdgeDistance, PointEdgeRegion};
 pub use point_point::{point_point_distance, point_point_gradient};

@@ -17,8 +17,9 @@
 //!   0.55 ξ the twisted tube's load drove pairs to 0.29 ξ (0.92 mm of ξ = 3.2 mm, pairs
 //!   170–485 mm apart at rest); from 0.51 ξ its closest pair stays at 0.50 ξ.
 //! - Gradient `κ Ψ_N′(d) c_k n` at vertex k of the pair (`∂d/∂y_k = c_k n`); Hessian its
-//!   Gauss–Newton part `κ Ψ″(d) (c n)(c n)ᵀ` (PSD; the term `κ Ψ′ ∇²d` is left out), in the
-//!   CG product and, its diagonal blocks, in the preconditioner.
+//!   Gauss–Newton part `κ Ψ″(d) (c n)(c n)ᵀ` (PSD; without the term `κ Ψ′ ∇²d`) in the
+//!   preconditioner's diagonal blocks and, under `solver.contact.exact_hessian = false`, in
+//!   the CG product (by default the product is exact: below).
 //! - Nearly parallel edges (IPC's mollifier, Li et al. 2020 §4.3): the edge–edge distance is
 //!   not differentiable where two edges are parallel, and its curvature grows without bound as
 //!   they become so (the closest points run along the edges), which stalled Newton in stacked
@@ -30,26 +31,29 @@
 //!   carry the contact. Its gradient adds `κ Ψ_N m′(s) ∂s/∂y`; the Hessian is the
 //!   Gauss–Newton part scaled by `m` plus `2 κ Ψ_N m′ J_uᵀ J_u` (`u = e_a × e_b`, `s = ‖u‖²`:
 //!   the Gauss–Newton part of `κ Ψ_N m′ ∇²s`, PSD); the rest (`m″ < 0`, the cross terms
-//!   `m′ Ψ′`) is left out. Without the `J_u` term the mollifier's push, which turns the edges
+//!   `m′ Ψ′`) is in the exact product only (below). Without the `J_u` term the mollifier's push, which turns the edges
 //!   towards parallel, was missing from the model: in the twisted tube, whose folds turn edges
 //!   through parallel, frames 44–47 had 106 of 136 steps at the cap (19 without the
 //!   mollifier, 18 with the term).
-//! - `solver.contact.exact_hessian`: the Gauss–Newton Hessian leaves out `κ Ψ′ ∇²d` (and the
-//!   mollifier's cross terms), the curvature of the distance: tangential, of size `|κΨ′|/d`
-//!   for a point over a point or an edge and `|κΨ′|/ℓ` through the rotation of a face or an
-//!   edge of length ℓ. Where many pairs push hard at distances comparable to the edges —
-//!   the shooting shell's impact: 151 pairs on one vertex at 14–30 mm (the reach is 5ξ =
-//!   30.5 mm), pushing with 440 weights — it is a large part of the stiffness, and Newton's
-//!   full steps cut the force residual only by ~0.55 per iteration (the change of the
-//!   contact forces over a step mispredicted by the product: 2.3 weights of 440, the
-//!   elastic part by 5e-3). Adding only the point/edge curvature did not help; the exact
-//!   product does: per pair, the directional derivative of its force by a forward
-//!   difference (step 1e-7 of the positions' scale along the direction; ~1 % off near the
-//!   inner barrier's singularity, where `Ψ‴` is large — a central difference at 1e-8 is
-//!   0.01 % off but made the shell's frames 1.3–1.5× slower for the same convergence), each
-//!   pair in parallel, summed in pair order. The exact Hessian need not be positive: a CG that meets
-//!   a non-positive curvature solves again with the Gauss–Newton product (that Newton
-//!   iteration only). The preconditioner keeps the Gauss–Newton blocks.
+//! - `solver.contact.exact_hessian` (default on): the Gauss–Newton Hessian leaves out
+//!   `κ Ψ′ ∇²d` (and the mollifier's other terms), the curvature of the distance: tangential,
+//!   of size `|κΨ′|/d` for a point over a point or an edge and `|κΨ′|/ℓ` through the rotation
+//!   of a face or an edge of length ℓ. Where many pairs push hard at distances comparable to
+//!   the edges — the shooting shell's impact: 151 pairs on one vertex at 14–30 mm (the reach
+//!   is 5ξ = 30.5 mm), pushing with 440 weights — it is a large part of the stiffness, and
+//!   Newton's full steps cut the force residual only by ~0.55 per iteration (the change of the
+//!   contact forces over a step mispredicted by the product: 2.3 weights of 440, the elastic
+//!   part by 5e-3). The exact product applies, per pair, `κ Ψ″ ∇d (∇d·δ) + κ Ψ′ ∇²d δ` with
+//!   `∇²d δ` from the closest features' parametrisation without forming the 12 × 12 matrix
+//!   ([`DistanceCurvature`], `contact::distance::curvature`), and for a mollified pair also
+//!   `κ Ψ m′` times the bilinear part of `∇²s`, the cross terms `m′ κ Ψ′ (∇s ∇dᵀ + ∇d ∇sᵀ)`
+//!   and `m″ κ Ψ ∇s ∇sᵀ` ([`MollifiedPair::exact_rest`]): every term of the pair energy's
+//!   Hessian, so the product is the forces' derivative wherever no pair changes region (the
+//!   unit test: 2–5e-4 off a central difference, Gauss–Newton 18–31 %). Leaving the
+//!   mollifier's terms out (their curvature only) left 7 and 15 of the shell's 34-step frames
+//!   2–3 at the cap. Pairs run in parallel, summed in pair order. The exact Hessian need not
+//!   be positive: a CG that meets a non-positive curvature solves again with the Gauss–Newton
+//!   product (that Newton iteration only). The preconditioner keeps the Gauss–Newton blocks.
 //! - Certified iterates: the Newton start is clamped from the step's start
 //!   ([`SelfContact::newton_start`]); a line-search trial is only evaluated when the additive
 //!   CCD finds no pair reaching the clamp's floor on the segment from the current iterate
@@ -72,6 +76,7 @@ use crate::contact::barrier::{
     log_barrier, log_barrier_derivative, log_barrier_second_derivative, Barrier,
 };
 use crate::contact::clamp::clamp_to_time_of_impact;
+use crate::contact::distance::DistanceCurvature;
 use crate::contact::pairs::{ContactPair, PairGeometry, PairKind};
 use crate::math::{Real, Sym3, Vec3};
 use crate::model::Model;
@@ -90,9 +95,9 @@ pub struct ContactBarrier {
     second: Vec<Real>,
     /// The mollified pairs (module docs).
     mollified: Vec<MollifiedPair>,
-    /// `solver.contact.exact_hessian`: each pair's positions and the gradient of its energy
-    /// there, from which the product differentiates it (module docs); empty otherwise.
-    bases: Vec<PairBase>,
+    /// `solver.contact.exact_hessian`: each pair's distance Hessian (`∇²d`, applied by the
+    /// product: module docs); empty otherwise.
+    curvatures: Vec<DistanceCurvature>,
     /// Whether [`ContactBarrier::add_product`] applies the exact Hessian (where `bases` is
     /// filled; the solver turns it off for a CG that met a non-positive curvature).
     pub exact_product: bool,
@@ -100,44 +105,23 @@ pub struct ContactBarrier {
     pub energy: Real,
 }
 
-/// What the exact product differentiates of one pair (module docs).
-#[derive(Clone, Copy, Debug)]
-struct PairBase {
-    positions: [Vec3; 4],
-    gradient: [Vec3; 4],
-}
-
-/// `∂(m κ Ψ_N(d))/∂x_k` of pair `p` at its positions `x` (rest positions `rest`): the gradient
-/// that [`ContactBarrier::add_forces`] applies (with the opposite sign), as a function of the
-/// positions alone.
-fn pair_gradient(p: &ContactPair, x: &[Vec3; 4], rest: &[Vec3; 4], kappa: Real) -> [Vec3; 4] {
-    let local = ContactPair {
-        vertices: [0, 1, 2, 3],
-        ..*p
-    };
-    let g = local.geometry(x);
-    if g.distance >= p.barrier.reach() {
-        return [Vec3::ZERO; 4];
-    }
-    let (energy, first, _) = newton_pair_terms(&p.barrier, g.distance);
-    let mut out = g.coefficients.map(|c| g.normal * (kappa * first * c));
-    if let Some(m) = Mollifier::at(&local, x, rest) {
-        for (o, s) in out.iter_mut().zip(m.gradient()) {
-            *o = *o * m.value + s * (kappa * energy);
-        }
-    }
-    out
-}
-
 /// A mollified pair of a [`ContactBarrier`]: its index, the mollifier's force term
 /// `κ Ψ m′(s) ∂s/∂y_k`, and for its Hessian term `2 κ Ψ m′ J_uᵀ J_u` (the Gauss–Newton part of
-/// `κ Ψ m′ ∇²s`, `s = ‖u‖²`, `u = e_a × e_b`) the weight and the edges.
+/// `κ Ψ m′ ∇²s`, `s = ‖u‖²`, `u = e_a × e_b`) the weight and the edges; for the exact product
+/// (`solver.contact.exact_hessian`) also `u`, `∇s` and the factors of the other terms.
 #[derive(Clone, Copy, Debug)]
 struct MollifiedPair {
     pair: u32,
     gradient: [Vec3; 4],
     weight: Real,
     edges: [Vec3; 2],
+    u: Vec3,
+    /// `∂s/∂y_k`.
+    s_gradient: [Vec3; 4],
+    /// `m′ κ Ψ_N′`, of the cross terms `m′ κ Ψ_N′ (∇s ∇dᵀ + ∇d ∇sᵀ)`.
+    cross: Real,
+    /// `m″ κ Ψ_N`, of `m″ κ Ψ_N ∇s ∇sᵀ`.
+    curvature: Real,
 }
 
 impl MollifiedPair {
@@ -147,6 +131,26 @@ impl MollifiedPair {
         let du = (d[1] - d[0]).cross(eb) + ea.cross(d[3] - d[2]);
         let (ga, gb) = (eb.cross(du) * self.weight, du.cross(ea) * self.weight);
         [-ga, ga, -gb, gb]
+    }
+
+    /// The rest of the mollified energy's Hessian applied to `δ`: `κ Ψ m′` times the bilinear
+    /// part of `∇²s` (`δᵀ∇²s δ = 2‖δu‖² + 4 u·(δe_a × δe_b)`), the cross terms and
+    /// `m″ κ Ψ ∇s ∇sᵀ` (`g` the pair's geometry, `∇_k d = c_k n`).
+    fn exact_rest(&self, d: [Vec3; 4], g: &PairGeometry) -> [Vec3; 4] {
+        let (da, db) = (d[1] - d[0], d[3] - d[2]);
+        let half = 0.5 * self.weight; // κ Ψ m′
+        let (ba, bb) = (
+            db.cross(self.u) * (2.0 * half),
+            self.u.cross(da) * (2.0 * half),
+        );
+        let along_s: Real = (0..4).map(|k| self.s_gradient[k].dot(d[k])).sum();
+        let along_d: Real = (0..4).map(|k| g.coefficients[k] * g.normal.dot(d[k])).sum();
+        let bilinear = [-ba, ba, -bb, bb];
+        [0, 1, 2, 3].map(|k| {
+            bilinear[k]
+                + self.s_gradient[k] * (self.cross * along_d + self.curvature * along_s)
+                + g.normal * (g.coefficients[k] * self.cross * along_s)
+        })
     }
 
     /// The diagonal 3×3 blocks of that term: `w [e_b]×ᵀ[e_b]×` at a's vertices, `w [e_a]×ᵀ[e_a]×`
@@ -169,6 +173,8 @@ pub struct Mollifier {
     pub value: Real,
     /// `m′(s)`.
     pub slope: Real,
+    /// `m″(s)`.
+    pub curvature: Real,
     /// `u = e_a × e_b` and the edges `[e_a, e_b]`.
     u: Vec3,
     edges: [Vec3; 2],
@@ -194,15 +200,21 @@ impl Mollifier {
         Some(Mollifier {
             value: r * (2.0 - r),
             slope: 2.0 * (1.0 - r) / threshold,
+            curvature: -2.0 / (threshold * threshold),
             u,
             edges,
         })
     }
 
-    /// `m′(s) ∂s/∂x_k` (`∂s/∂e_a = 2 e_b × u`, `∂s/∂e_b = 2 u × e_a`).
+    /// `m′(s) ∂s/∂x_k`.
     pub fn gradient(&self) -> [Vec3; 4] {
-        let ([ea, eb], u, w) = (self.edges, self.u, 2.0 * self.slope);
-        let (da, db) = (eb.cross(u) * w, u.cross(ea) * w);
+        self.s_gradient().map(|g| g * self.slope)
+    }
+
+    /// `∂s/∂x_k` (`∂s/∂e_a = 2 e_b × u`, `∂s/∂e_b = 2 u × e_a`).
+    pub fn s_gradient(&self) -> [Vec3; 4] {
+        let ([ea, eb], u) = (self.edges, self.u);
+        let (da, db) = (eb.cross(u) * 2.0, u.cross(ea) * 2.0);
         [-da, da, -db, db]
     }
 }
@@ -311,7 +323,7 @@ impl ContactBarrier {
 
     /// Whether the exact Hessian is available (`solver.contact.exact_hessian`).
     pub fn has_exact(&self) -> bool {
-        !self.bases.is_empty()
+        !self.curvatures.is_empty()
     }
 
     /// `hp += H_contact p` with the exact Hessian where [`ContactBarrier::exact_product`] is
@@ -324,36 +336,38 @@ impl ContactBarrier {
         self.add_gauss_newton_product(model, p, hp);
     }
 
-    /// `hp += H p` with each pair's force differentiated along `p` (module docs).
+    /// `hp += H p` with each pair's `κ Ψ″ ∇d ∇dᵀ + κ Ψ′ ∇²d` (module docs), pairs in parallel,
+    /// summed in pair order; the mollifier's term as in the Gauss–Newton product.
     fn add_exact_product(&self, model: &Model, p: &[Vec3], hp: &mut [Vec3]) {
         let free = |v: u32| !model.kinematic[v as usize];
-        let terms: Vec<[Vec3; 4]> = self
-            .pairs
-            .par_iter()
-            .zip(self.bases.par_iter())
-            .map(|(pair, b)| {
+        let terms: Vec<[Vec3; 4]> = (&self.pairs, &self.geometry, &self.first, &self.second)
+            .into_par_iter()
+            .zip(self.curvatures.par_iter())
+            .map(|((pair, g, &first, &second), curvature)| {
                 let d = pair
                     .vertices
                     .map(|v| if free(v) { p[v as usize] } else { Vec3::ZERO });
-                let size = d.iter().map(|v| v.length()).fold(0.0, Real::max);
-                if size == 0.0 {
-                    return [Vec3::ZERO; 4];
-                }
-                let scale = b.positions.iter().map(|x| x.length()).fold(1e-3, Real::max);
-                let step = 1e-7 * scale / size;
-                let mut moved = b.positions;
-                for (x, d) in moved.iter_mut().zip(d) {
-                    *x += d * step;
-                }
-                let (rest, kappa) = (pair.gather(&model.rest_positions), kappa(model, pair));
-                let g = pair_gradient(pair, &moved, &rest, kappa);
-                [0, 1, 2, 3].map(|k| (g[k] - b.gradient[k]) * (1.0 / step))
+                let along: Real = (0..4).map(|k| g.coefficients[k] * g.normal.dot(d[k])).sum();
+                let bent = curvature.product(&d);
+                [0, 1, 2, 3]
+                    .map(|k| g.normal * (second * along * g.coefficients[k]) + bent[k] * first)
             })
             .collect();
         for (pair, t) in self.pairs.iter().zip(&terms) {
             for (&v, t) in pair.vertices.iter().zip(t) {
                 if free(v) {
                     hp[v as usize] += *t;
+                }
+            }
+        }
+        self.add_mollifier_product(model, p, hp);
+        for m in &self.mollified {
+            let vertices = self.pairs[m.pair as usize].vertices;
+            let d = vertices.map(|v| if free(v) { p[v as usize] } else { Vec3::ZERO });
+            let rest = m.exact_rest(d, &self.geometry[m.pair as usize]);
+            for (&v, h) in vertices.iter().zip(rest) {
+                if free(v) {
+                    hp[v as usize] += h;
                 }
             }
         }
@@ -380,6 +394,11 @@ impl ContactBarrier {
                 }
             }
         }
+        self.add_mollifier_product(model, p, hp);
+    }
+
+    /// `hp += 2 κ Ψ_N m′ J_uᵀ J_u p` over the mollified pairs (module docs).
+    fn add_mollifier_product(&self, model: &Model, p: &[Vec3], hp: &mut [Vec3]) {
         for m in &self.mollified {
             let vertices = self.pairs[m.pair as usize].vertices;
             let free = |v: u32| !model.kinematic[v as usize];
@@ -563,6 +582,10 @@ impl SelfContact {
                             gradient: m.gradient().map(|d| d * energy),
                             weight: 2.0 * energy * m.slope,
                             edges: m.edges,
+                            u: m.u,
+                            s_gradient: m.s_gradient(),
+                            cross: m.slope * first,
+                            curvature: m.curvature * energy,
                         };
                         let v = m.value;
                         (p, g, v * first, v * second, v * energy, Some(mollified))
@@ -587,19 +610,12 @@ impl SelfContact {
             out.second.push(second);
             out.energy += energy;
         }
-        out.bases.clear();
+        out.curvatures.clear();
         if self.params.exact_hessian {
-            out.bases = out
+            out.curvatures = out
                 .pairs
                 .par_iter()
-                .map(|p| {
-                    let positions = p.gather(y);
-                    let gradient = pair_gradient(p, &positions, &p.gather(rest), kappa(model, p));
-                    PairBase {
-                        positions,
-                        gradient,
-                    }
-                })
+                .map(|p| p.curvature(y).unwrap_or_default())
                 .collect();
         }
         self.active_pairs = out.pairs.len();
@@ -764,6 +780,13 @@ mod tests {
     /// Two 5 × 5 sheets 5 cm apart at rest; the upper one is then laid, wrinkled, within the
     /// barrier's reach of the lower one (positions `y`), where the step starts.
     fn sheets() -> (Model, SelfContact, Vec<Vec3>) {
+        sheets_shifted(0.0)
+    }
+
+    /// [`sheets`] with the upper sheet's vertices also moved in its plane by up to `shift`
+    /// (no vertex over a vertex or an edge of the other sheet: no pair on the boundary between
+    /// two regions of its distance, where the distance's Hessian jumps).
+    fn sheets_shifted(shift: Real) -> (Model, SelfContact, Vec<Vec3>) {
         let mut builder = ModelBuilder::default();
         let sheet = crate::mesh::generators::rectangle_grid(0.1, 0.1, 5, 5);
         let params = MembraneParams::default();
@@ -776,9 +799,18 @@ mod tests {
         let n = model.vertex_count() / 2;
         let mut y = model.rest_positions.clone();
         for (k, p) in y[n..].iter_mut().enumerate() {
-            p.y = xi * (1.3 + 0.4 * ((k as Real) * 0.7).sin());
+            let k = k as Real;
+            p.y = xi * (1.3 + 0.4 * (k * 0.7).sin());
+            p.x += shift * (k * 1.3).sin();
+            p.z += shift * (k * 2.1).cos();
         }
-        let mut contact = SelfContact::new(&model, &ContactParams::default(), 1e-3, false).unwrap();
+        // the Gauss–Newton product (`the_exact_contact_product_is_the_derivative_of_the_forces`
+        // turns the exact one on)
+        let params = ContactParams {
+            exact_hessian: false,
+            ..ContactParams::default()
+        };
+        let mut contact = SelfContact::new(&model, &params, 1e-3, false).unwrap();
         contact.begin_step(&model, &y, &y);
         (model, contact, y)
     }
@@ -852,10 +884,12 @@ mod tests {
     /// `solver.contact.exact_hessian`: the product is the derivative of the contact forces
     /// along the direction (central differences of the whole barrier, pairs entering and
     /// leaving the reach included), where the Gauss–Newton product misses the distance's
-    /// curvature.
+    /// curvature and the mollifier's other terms. On sheets shifted in their plane: where a
+    /// vertex lies exactly over a vertex or an edge, the distance's Hessian jumps between
+    /// regions and no product is its derivative.
     #[test]
     fn the_exact_contact_product_is_the_derivative_of_the_forces() {
-        let (model, _, y) = sheets();
+        let (model, _, y) = sheets_shifted(2e-3);
         let params = ContactParams {
             exact_hessian: true,
             ..ContactParams::default()
@@ -897,11 +931,11 @@ mod tests {
                     / scale
             };
             let (exact, gauss_newton) = (error(true), error(false));
-            // the product's forward difference is ~1 % off here (module docs), the
-            // Gauss–Newton product 44 %
-            assert!(exact <= 3e-2, "seed {seed}: exact product off by {exact}");
+            // the exact product 2e-4–5e-4 off here (the difference's own error), the
+            // Gauss–Newton one 18–31 %
+            assert!(exact <= 3e-3, "seed {seed}: exact product off by {exact}");
             assert!(
-                gauss_newton > 10.0 * exact,
+                gauss_newton > 100.0 * exact,
                 "seed {seed}: Gauss–Newton {gauss_newton} vs exact {exact}"
             );
         }
