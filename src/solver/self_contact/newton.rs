@@ -31,10 +31,10 @@
 //!   carry the contact. Its gradient adds `κ Ψ_N m′(s) ∂s/∂y`; the Hessian is the
 //!   Gauss–Newton part scaled by `m` plus `2 κ Ψ_N m′ J_uᵀ J_u` (`u = e_a × e_b`, `s = ‖u‖²`:
 //!   the Gauss–Newton part of `κ Ψ_N m′ ∇²s`, PSD); the rest (`m″ < 0`, the cross terms
-//!   `m′ Ψ′`) is in the exact product only (below). Without the `J_u` term the mollifier's push, which turns the edges
-//!   towards parallel, was missing from the model: in the twisted tube, whose folds turn edges
-//!   through parallel, frames 44–47 had 106 of 136 steps at the cap (19 without the
-//!   mollifier, 18 with the term).
+//!   `m′ Ψ′`) is in the exact product only (below). Without the `J_u` term the mollifier's
+//!   push, which turns the edges towards parallel, was missing from the model: in the twisted
+//!   tube, whose folds turn edges through parallel, frames 44–47 had 106 of 136 steps at the
+//!   cap (19 without the mollifier, 18 with the term).
 //! - `solver.contact.exact_hessian` (default on): the Gauss–Newton Hessian leaves out
 //!   `κ Ψ′ ∇²d` (and the mollifier's other terms), the curvature of the distance: tangential,
 //!   of size `|κΨ′|/d` for a point over a point or an edge and `|κΨ′|/ℓ` through the rotation
@@ -98,8 +98,8 @@ pub struct ContactBarrier {
     /// `solver.contact.exact_hessian`: each pair's distance Hessian (`∇²d`, applied by the
     /// product: module docs); empty otherwise.
     curvatures: Vec<DistanceCurvature>,
-    /// Whether [`ContactBarrier::add_product`] applies the exact Hessian (where `bases` is
-    /// filled; the solver turns it off for a CG that met a non-positive curvature).
+    /// Whether [`ContactBarrier::add_product`] applies the exact Hessian (where `curvatures`
+    /// is filled; the solver turns it off for a CG that met a non-positive curvature).
     pub exact_product: bool,
     /// `Σ m_p κ_p Ψ(d_p)`.
     pub energy: Real,
@@ -337,7 +337,7 @@ impl ContactBarrier {
     }
 
     /// `hp += H p` with each pair's `κ Ψ″ ∇d ∇dᵀ + κ Ψ′ ∇²d` (module docs), pairs in parallel,
-    /// summed in pair order; the mollifier's term as in the Gauss–Newton product.
+    /// summed in pair order, and every term of the mollified pairs' mollifier.
     fn add_exact_product(&self, model: &Model, p: &[Vec3], hp: &mut [Vec3]) {
         let free = |v: u32| !model.kinematic[v as usize];
         let terms: Vec<[Vec3; 4]> = (&self.pairs, &self.geometry, &self.first, &self.second)
