@@ -73,30 +73,11 @@ pub struct PairGeometry {
     pub normal: Vec3,
 }
 
-impl ContactPair {
-    /// The pair's four positions.
+impl PairGeometry {
+    /// From the squared distance, the coefficients and the offset `r = Σ c_k x_k`.
     #[inline]
-    pub fn gather(&self, x: &[Vec3]) -> [Vec3; 4] {
-        self.vertices.map(|v| x[v as usize])
-    }
-
-    /// Exact distance and closest points (`contact::distance`).
-    #[inline]
-    pub fn geometry(&self, x: &[Vec3]) -> PairGeometry {
-        let [a, b, c, d] = self.gather(x);
-        let (sq, coefficients, offset) = match self.kind {
-            PairKind::VertexTriangle => {
-                let r = point_triangle_distance(a, b, c, d);
-                let [w0, w1, w2] = r.weights;
-                (r.sq_distance, [1.0, -w0, -w1, -w2], r.offset)
-            }
-            PairKind::EdgeEdge => {
-                let r = edge_edge_distance(a, b, c, d);
-                let [s, t] = r.params;
-                (r.sq_distance, [1.0 - s, s, t - 1.0, -t], r.offset)
-            }
-        };
-        let distance = sq.sqrt();
+    fn new(sq_distance: Real, coefficients: [Real; 4], offset: Vec3) -> PairGeometry {
+        let distance = sq_distance.sqrt();
         let normal = if distance > 0.0 {
             offset / distance
         } else {
@@ -109,13 +90,59 @@ impl ContactPair {
         }
     }
 
-    /// The distance's Hessian at `x`, to apply to displacements (`contact::distance::curvature`);
-    /// None at distance 0.
-    pub fn curvature(&self, x: &[Vec3]) -> Option<DistanceCurvature> {
+    /// `∇d·δ = Σ c_k n·δ_k` for displacements `δ` of the pair's vertices.
+    #[inline]
+    pub fn along(&self, delta: &[Vec3; 4]) -> Real {
+        (0..4)
+            .map(|k| self.coefficients[k] * self.normal.dot(delta[k]))
+            .sum()
+    }
+
+    /// `∇²d δ` ([`DistanceCurvature::product`] at this geometry).
+    #[inline]
+    pub fn curvature_product(&self, curvature: &DistanceCurvature, delta: &[Vec3; 4]) -> [Vec3; 4] {
+        curvature.product(&self.coefficients, self.normal, self.distance, delta)
+    }
+}
+
+impl ContactPair {
+    /// The pair's four positions.
+    #[inline]
+    pub fn gather(&self, x: &[Vec3]) -> [Vec3; 4] {
+        self.vertices.map(|v| x[v as usize])
+    }
+
+    /// Exact distance and closest points (`contact::distance`).
+    #[inline]
+    pub fn geometry(&self, x: &[Vec3]) -> PairGeometry {
+        let [a, b, c, d] = self.gather(x);
+        match self.kind {
+            PairKind::VertexTriangle => {
+                let r = point_triangle_distance(a, b, c, d);
+                PairGeometry::new(r.sq_distance, r.coefficients(), r.offset)
+            }
+            PairKind::EdgeEdge => {
+                let r = edge_edge_distance(a, b, c, d);
+                PairGeometry::new(r.sq_distance, r.coefficients(), r.offset)
+            }
+        }
+    }
+
+    /// [`ContactPair::geometry`] and the distance's Hessian at `x`, to apply to displacements
+    /// (`contact::distance::curvature`), from one distance evaluation.
+    pub fn geometry_and_curvature(&self, x: &[Vec3]) -> (PairGeometry, DistanceCurvature) {
         let p = self.gather(x);
         match self.kind {
-            PairKind::VertexTriangle => DistanceCurvature::point_triangle(&p),
-            PairKind::EdgeEdge => DistanceCurvature::edge_edge(&p),
+            PairKind::VertexTriangle => {
+                let r = point_triangle_distance(p[0], p[1], p[2], p[3]);
+                let g = PairGeometry::new(r.sq_distance, r.coefficients(), r.offset);
+                (g, DistanceCurvature::point_triangle(&p, &r))
+            }
+            PairKind::EdgeEdge => {
+                let r = edge_edge_distance(p[0], p[1], p[2], p[3]);
+                let g = PairGeometry::new(r.sq_distance, r.coefficients(), r.offset);
+                (g, DistanceCurvature::edge_edge(&p, &r))
+            }
         }
     }
 

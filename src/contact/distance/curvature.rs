@@ -19,98 +19,84 @@
 //! weights move with it) and the face's rotation. Tested against finite differences of the
 //! distance gradient in every region.
 
-use super::edge_edge::{edge_edge_distance, EdgeFeature};
-use super::point_triangle::{point_triangle_distance, PointTriangleRegion};
+use super::edge_edge::{EdgeEdgeDistance, EdgeFeature};
+use super::point_triangle::{PointTriangleDistance, PointTriangleRegion};
 use crate::math::{Real, Vec3};
 
-/// What [`DistanceCurvature::product`] needs of a pair at its positions.
-#[derive(Clone, Copy, Debug, Default)]
+/// What [`DistanceCurvature::product`] needs of a pair beyond its geometry (coefficients,
+/// normal, distance): the free parameters' directions `B`, `E` and `(EᵀE)⁻¹`.
+#[derive(Clone, Copy, Debug)]
 pub struct DistanceCurvature {
-    /// `c_k`.
-    coefficients: [Real; 4],
-    /// `r = Σ c_k x_k`.
-    offset: Vec3,
-    /// `n = r / d`.
-    normal: Vec3,
-    /// `1 / d`.
-    inverse_distance: Real,
     /// How many parameters are free (0–2).
-    free: usize,
-    /// The columns of `B`, `∂c/∂t_j`.
-    directions: [[Real; 4]; 2],
+    free: u8,
+    /// The columns of `B`, `∂c/∂t_j`, as indices into [`DIRECTIONS`].
+    directions: [u8; 2],
     /// `e_j = Σ_k B_kj x_k`.
     edges: [Vec3; 2],
     /// `(EᵀE)⁻¹` as `[a, b, c]` for `[[a, b], [b, c]]`.
     inverse_gram: [Real; 3],
 }
 
-/// `∂c/∂t` for the weight moving from the triangle's vertex `i` to its vertex `j` (slots 1–3 of
-/// a vertex–triangle pair, `c = [1, −w₀, −w₁, −w₂]`).
-fn towards(i: usize, j: usize) -> [Real; 4] {
-    let mut b = [0.0; 4];
-    b[1 + i] = 1.0;
-    b[1 + j] = -1.0;
-    b
-}
+/// The columns `∂c/∂t` that occur: a vertex–triangle pair's weight moving from the
+/// triangle's vertex i to j (`c = [1, −w₀, −w₁, −w₂]`: 1 at slot 1 + i, −1 at 1 + j) for
+/// (i, j) = (0, 1), (0, 2), (1, 2), (2, 0), and edge a's parameter of an edge–edge pair
+/// (`c = [1 − s, s, t − 1, −t]`; edge b's, `[0, 0, 1, −1]`, is (1, 2)'s).
+const DIRECTIONS: [[Real; 4]; 5] = [
+    [0.0, 1.0, -1.0, 0.0],
+    [0.0, 1.0, 0.0, -1.0],
+    [0.0, 0.0, 1.0, -1.0],
+    [0.0, -1.0, 0.0, 1.0],
+    [-1.0, 1.0, 0.0, 0.0],
+];
+const EDGE_A: u8 = 4;
+const EDGE_B: u8 = 2;
 
 impl DistanceCurvature {
-    /// A vertex–triangle pair at `x = [p, t0, t1, t2]`; None at distance 0.
-    pub fn point_triangle(x: &[Vec3; 4]) -> Option<DistanceCurvature> {
-        let r = point_triangle_distance(x[0], x[1], x[2], x[3]);
-        let [w0, w1, w2] = r.weights;
-        let (free, directions) = match r.region {
-            PointTriangleRegion::Face => (2, [towards(0, 1), towards(0, 2)]),
-            PointTriangleRegion::Edge(k) => {
-                let (i, j) = (k as usize, (k as usize + 1) % 3);
-                (1, [towards(i, j), [0.0; 4]])
-            }
-            PointTriangleRegion::Vertex(_) => (0, [[0.0; 4]; 2]),
+    /// A vertex–triangle pair at `x = [p, t0, t1, t2]`, its distance `r`.
+    pub fn point_triangle(x: &[Vec3; 4], r: &PointTriangleDistance) -> DistanceCurvature {
+        match r.region {
+            PointTriangleRegion::Face => Self::new(x, &[0, 1]),
+            PointTriangleRegion::Edge(k) => Self::new(x, &[[0, 2, 3][k as usize]]),
+            PointTriangleRegion::Vertex(_) => Self::new(x, &[]),
+        }
+    }
+
+    /// An edge–edge pair at `x = [a0, a1, b0, b1]`, its distance `r`.
+    pub fn edge_edge(x: &[Vec3; 4], r: &EdgeEdgeDistance) -> DistanceCurvature {
+        let interior = |f: EdgeFeature| f == EdgeFeature::Interior;
+        match (interior(r.region.a), interior(r.region.b)) {
+            (true, true) => Self::new(x, &[EDGE_A, EDGE_B]),
+            (true, false) => Self::new(x, &[EDGE_A]),
+            (false, true) => Self::new(x, &[EDGE_B]),
+            (false, false) => Self::new(x, &[]),
+        }
+    }
+
+    fn new(x: &[Vec3; 4], free: &[u8]) -> DistanceCurvature {
+        let mut directions = [0; 2];
+        directions[..free.len()].copy_from_slice(free);
+        let edge = |j: usize| {
+            let b = &DIRECTIONS[directions[j] as usize];
+            (0..4).fold(Vec3::ZERO, |e, k| e + x[k] * b[k])
         };
-        Self::new(x, [1.0, -w0, -w1, -w2], r.offset, free, directions)
-    }
-
-    /// An edge–edge pair at `x = [a0, a1, b0, b1]`; None at distance 0.
-    pub fn edge_edge(x: &[Vec3; 4]) -> Option<DistanceCurvature> {
-        let r = edge_edge_distance(x[0], x[1], x[2], x[3]);
-        let [s, t] = r.params;
-        let mut directions = [[0.0; 4]; 2];
-        let mut free = 0;
-        // c = [1 − s, s, t − 1, −t]
-        if r.region.a == EdgeFeature::Interior {
-            directions[free] = [-1.0, 1.0, 0.0, 0.0];
-            free += 1;
-        }
-        if r.region.b == EdgeFeature::Interior {
-            directions[free] = [0.0, 0.0, 1.0, -1.0];
-            free += 1;
-        }
-        Self::new(x, [1.0 - s, s, t - 1.0, -t], r.offset, free, directions)
-    }
-
-    fn new(
-        x: &[Vec3; 4],
-        coefficients: [Real; 4],
-        offset: Vec3,
-        mut free: usize,
-        directions: [[Real; 4]; 2],
-    ) -> Option<DistanceCurvature> {
-        let d = offset.length();
-        if !(d > 0.0 && d.is_finite()) {
-            return None;
-        }
-        let edge = |b: &[Real; 4]| (0..4).fold(Vec3::ZERO, |e, k| e + x[k] * b[k]);
-        let edges = [edge(&directions[0]), edge(&directions[1])];
-        let mut inverse_gram = [0.0; 3];
-        match free {
+        let mut out = DistanceCurvature {
+            free: free.len() as u8,
+            directions,
+            edges: [Vec3::ZERO; 2],
+            inverse_gram: [0.0; 3],
+        };
+        match free.len() {
             1 => {
-                let g = edges[0].length_squared();
+                let e = edge(0);
+                let g = e.length_squared();
                 if g > 0.0 {
-                    inverse_gram[0] = 1.0 / g;
+                    (out.edges[0], out.inverse_gram[0]) = (e, 1.0 / g);
                 } else {
-                    free = 0;
+                    out.free = 0;
                 }
             }
             2 => {
+                let edges = [edge(0), edge(1)];
                 let (a, b, c) = (
                     edges[0].length_squared(),
                     edges[0].dot(edges[1]),
@@ -118,51 +104,47 @@ impl DistanceCurvature {
                 );
                 let det = a * c - b * b;
                 if det > 1e-12 * a * c {
-                    inverse_gram = [c / det, -b / det, a / det];
+                    (out.edges, out.inverse_gram) = (edges, [c / det, -b / det, a / det]);
                 } else {
                     // (nearly) parallel: the mollifier fades such pairs out; keep only the
                     // curvature about the offset (no free parameter)
-                    free = 0;
+                    out.free = 0;
                 }
             }
             _ => {}
         }
-        Some(DistanceCurvature {
-            coefficients,
-            offset,
-            normal: offset / d,
-            inverse_distance: 1.0 / d,
-            free,
-            directions,
-            edges,
-            inverse_gram,
-        })
+        out
     }
 
-    /// `∇²d δ` at the pair's four vertices (module docs).
-    pub fn product(&self, delta: &[Vec3; 4]) -> [Vec3; 4] {
-        let c = self.coefficients;
+    /// `∇²d δ` at the pair's four vertices (module docs), for the pair's coefficients `c`,
+    /// normal `n` and distance `d` (zero at distance 0).
+    pub fn product(&self, c: &[Real; 4], n: Vec3, d: Real, delta: &[Vec3; 4]) -> [Vec3; 4] {
+        if d <= 0.0 || d.is_nan() {
+            return [Vec3::ZERO; 4];
+        }
+        let offset = n * d;
         let dr = (0..4).fold(Vec3::ZERO, |s, k| s + delta[k] * c[k]);
+        let direction = |j: usize| &DIRECTIONS[self.directions[j] as usize];
         let mut w = [0.0; 2];
-        if self.free > 0 {
+        let free = self.free as usize;
+        if free > 0 {
             let mut rhs = [0.0; 2];
-            for (j, rhs) in rhs.iter_mut().enumerate().take(self.free) {
-                let b = &self.directions[j];
+            for (j, rhs) in rhs.iter_mut().enumerate().take(free) {
+                let b = direction(j);
                 let de = (0..4).fold(Vec3::ZERO, |s, k| s + delta[k] * b[k]);
-                *rhs = self.offset.dot(de) + self.edges[j].dot(dr);
+                *rhs = offset.dot(de) + self.edges[j].dot(dr);
             }
             let [a, b, cc] = self.inverse_gram;
-            w = if self.free == 2 {
+            w = if free == 2 {
                 [a * rhs[0] + b * rhs[1], b * rhs[0] + cc * rhs[1]]
             } else {
                 [a * rhs[0], 0.0]
             };
         }
-        let n = self.normal;
         let tangential = dr - n * n.dot(dr) - self.edges[0] * w[0] - self.edges[1] * w[1];
         let along: [Real; 4] =
-            [0, 1, 2, 3].map(|k| self.directions[0][k] * w[0] + self.directions[1][k] * w[1]);
-        [0, 1, 2, 3].map(|k| (tangential * c[k] - self.offset * along[k]) * self.inverse_distance)
+            [0, 1, 2, 3].map(|k| (0..free).map(|j| direction(j)[k] * w[j]).sum::<Real>());
+        [0, 1, 2, 3].map(|k| (tangential * c[k] - offset * along[k]) / d)
     }
 }
 
@@ -172,21 +154,50 @@ mod tests {
     use crate::contact::distance::test_support::Rng;
     use crate::contact::distance::{edge_edge_distance, point_triangle_distance};
 
-    /// `∇d` at `x` (the closest-point formula, `c_k n`).
-    fn gradient(edge_edge: bool, x: &[Vec3; 4]) -> [Vec3; 4] {
-        if edge_edge {
-            edge_edge_distance(x[0], x[1], x[2], x[3]).distance_gradient()
+    /// `(∇d, ∇²d δ)` at `x` along `delta` (the closest-point formula `c_k n` for `∇d`), the
+    /// closest features' region and its kind (`vt edge` for every edge).
+    fn measure(edge_edge: bool, x: &[Vec3; 4], delta: &[Vec3; 4]) -> Measured {
+        let (sq, c, offset, curvature, region, gradient) = if edge_edge {
+            let r = edge_edge_distance(x[0], x[1], x[2], x[3]);
+            let region = format!("ee {:?} {:?}", r.region.a, r.region.b);
+            let curvature = DistanceCurvature::edge_edge(x, &r);
+            let kind = region.clone();
+            let (sq, c, offset) = (r.sq_distance, r.coefficients(), r.offset);
+            (
+                sq,
+                c,
+                offset,
+                curvature,
+                (region, kind),
+                r.distance_gradient(),
+            )
         } else {
-            point_triangle_distance(x[0], x[1], x[2], x[3]).distance_gradient()
+            let r = point_triangle_distance(x[0], x[1], x[2], x[3]);
+            let kind = match r.region {
+                PointTriangleRegion::Face => "vt face",
+                PointTriangleRegion::Edge(_) => "vt edge",
+                PointTriangleRegion::Vertex(_) => "vt vertex",
+            };
+            let region = format!("vt {:?}", r.region);
+            let curvature = DistanceCurvature::point_triangle(x, &r);
+            let (sq, c, offset) = (r.sq_distance, r.coefficients(), r.offset);
+            let regions = (region, kind.to_string());
+            (sq, c, offset, curvature, regions, r.distance_gradient())
+        };
+        let d = sq.sqrt();
+        Measured {
+            gradient,
+            product: curvature.product(&c, offset / d, d, delta),
+            region: region.0,
+            kind: region.1,
         }
     }
 
-    fn curvature(edge_edge: bool, x: &[Vec3; 4]) -> DistanceCurvature {
-        if edge_edge {
-            DistanceCurvature::edge_edge(x).unwrap()
-        } else {
-            DistanceCurvature::point_triangle(x).unwrap()
-        }
+    struct Measured {
+        gradient: [Vec3; 4],
+        product: [Vec3; 4],
+        region: String,
+        kind: String,
     }
 
     /// The product against central differences of `∇d` along random directions, in every
@@ -198,46 +209,29 @@ mod tests {
         for case in 0..4000 {
             let edge_edge = case % 2 == 1;
             let x = [rng.vec(), rng.vec(), rng.vec(), rng.vec()];
-            let region = if edge_edge {
-                let r = edge_edge_distance(x[0], x[1], x[2], x[3]);
-                if r.parallel {
-                    continue;
-                }
-                format!("ee {:?} {:?}", r.region.a, r.region.b)
-            } else {
-                let r = point_triangle_distance(x[0], x[1], x[2], x[3]);
-                format!(
-                    "vt {}",
-                    match r.region {
-                        PointTriangleRegion::Face => "face",
-                        PointTriangleRegion::Edge(_) => "edge",
-                        PointTriangleRegion::Vertex(_) => "vertex",
-                    }
-                )
-            };
+            if edge_edge && edge_edge_distance(x[0], x[1], x[2], x[3]).parallel {
+                continue;
+            }
             let delta = [rng.vec(), rng.vec(), rng.vec(), rng.vec()];
             let step = 1e-6;
             let moved = |t: Real| [0, 1, 2, 3].map(|k| x[k] + delta[k] * t);
-            let (gp, gm) = (
-                gradient(edge_edge, &moved(step)),
-                gradient(edge_edge, &moved(-step)),
+            let at = measure(edge_edge, &x, &delta);
+            let (plus, minus) = (
+                measure(edge_edge, &moved(step), &delta),
+                measure(edge_edge, &moved(-step), &delta),
             );
             // skip the rare cases whose region changes within the difference
-            let same = |y: &[Vec3; 4]| {
-                let a = curvature(edge_edge, y);
-                let b = curvature(edge_edge, &x);
-                a.free == b.free
-                    && (0..4).all(|k| (a.coefficients[k] == 0.0) == (b.coefficients[k] == 0.0))
-            };
-            if !same(&moved(step)) || !same(&moved(-step)) {
+            if plus.region != at.region || minus.region != at.region {
                 continue;
             }
-            let expected = [0, 1, 2, 3].map(|k| (gp[k] - gm[k]) * (0.5 / step));
-            let got = curvature(edge_edge, &x).product(&delta);
+            let expected =
+                [0, 1, 2, 3].map(|k| (plus.gradient[k] - minus.gradient[k]) * (0.5 / step));
+            let got = at.product;
             let scale = expected.iter().map(|e| e.length()).fold(1.0, Real::max);
             let error = (0..4)
                 .map(|k| (got[k] - expected[k]).length())
                 .fold(0.0, Real::max);
+            let region = at.kind;
             assert!(
                 error <= 1e-6 * scale,
                 "{region} at {x:?} along {delta:?}: {got:?} vs {expected:?}"
@@ -267,28 +261,30 @@ mod tests {
             Vec3::new(1.0, 0.0, 0.0),
             Vec3::new(0.0, 1.0, 0.0),
         ];
+        let product = |x: &[Vec3; 4], delta: &[Vec3; 4]| measure(false, x, delta).product;
         let over_face = [Vec3::new(0.2, 0.3, 0.5), t[0], t[1], t[2]];
-        let d = DistanceCurvature::point_triangle(&over_face).unwrap();
-        let moved = d.product(&[
-            Vec3::new(0.3, -0.7, 0.4),
-            Vec3::ZERO,
-            Vec3::ZERO,
-            Vec3::ZERO,
-        ]);
+        let moved = product(
+            &over_face,
+            &[
+                Vec3::new(0.3, -0.7, 0.4),
+                Vec3::ZERO,
+                Vec3::ZERO,
+                Vec3::ZERO,
+            ],
+        );
         assert!(moved[0].length() < 1e-14, "{moved:?}");
         // (the face's vertices do feel it: the closest point's weights move)
         let total = moved.iter().fold(Vec3::ZERO, |s, m| s + *m);
         assert!(total.length() < 1e-14, "{moved:?}");
         let shift = Vec3::new(0.1, 0.2, -0.3);
-        let translated = d.product(&[shift; 4]);
+        let translated = product(&over_face, &[shift; 4]);
         assert!(
             translated.iter().all(|m| m.length() < 1e-14),
             "{translated:?}"
         );
         let over_vertex = [Vec3::new(-1.0, -1.0, 2.0), t[0], t[1], t[2]];
-        let d = DistanceCurvature::point_triangle(&over_vertex).unwrap();
         let delta = Vec3::new(0.3, -0.7, 0.4);
-        let h = d.product(&[delta, Vec3::ZERO, Vec3::ZERO, Vec3::ZERO]);
+        let h = product(&over_vertex, &[delta, Vec3::ZERO, Vec3::ZERO, Vec3::ZERO]);
         let n = over_vertex[0] / over_vertex[0].length();
         let expected = (delta - n * n.dot(delta)) / over_vertex[0].length();
         assert!((h[0] - expected).length() < 1e-14, "{h:?} vs {expected:?}");

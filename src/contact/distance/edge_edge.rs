@@ -49,6 +49,12 @@ pub struct EdgeEdgeDistance {
 }
 
 impl EdgeEdgeDistance {
+    /// `c_k` with `offset = Σ c_k x_k` over `[a0, a1, b0, b1]`: `[1 − s, s, t − 1, −t]`.
+    pub fn coefficients(&self) -> [Real; 4] {
+        let [s, t] = self.params;
+        [1.0 - s, s, t - 1.0, -t]
+    }
+
     /// Gradient of the squared distance with respect to `[a0, a1, b0, b1]` (12 coordinates).
     pub fn gradient(&self) -> [Vec3; 4] {
         let r = 2.0 * self.offset;

@@ -35,6 +35,12 @@ pub struct PointTriangleDistance {
 }
 
 impl PointTriangleDistance {
+    /// `c_k` with `offset = Σ c_k x_k` over `[p, t0, t1, t2]`: `[1, −w₀, −w₁, −w₂]`.
+    pub fn coefficients(&self) -> [Real; 4] {
+        let [w0, w1, w2] = self.weights;
+        [1.0, -w0, -w1, -w2]
+    }
+
     /// Gradient of the squared distance with respect to `[p, t0, t1, t2]` (12 coordinates).
     pub fn gradient(&self) -> [Vec3; 4] {
         let r = 2.0 * self.offset;

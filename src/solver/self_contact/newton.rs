@@ -108,16 +108,13 @@ pub struct ContactBarrier {
 /// A mollified pair of a [`ContactBarrier`]: its index, the mollifier's force term
 /// `κ Ψ m′(s) ∂s/∂y_k`, and for its Hessian term `2 κ Ψ m′ J_uᵀ J_u` (the Gauss–Newton part of
 /// `κ Ψ m′ ∇²s`, `s = ‖u‖²`, `u = e_a × e_b`) the weight and the edges; for the exact product
-/// (`solver.contact.exact_hessian`) also `u`, `∇s` and the factors of the other terms.
+/// (`solver.contact.exact_hessian`) also the factors of the other terms.
 #[derive(Clone, Copy, Debug)]
 struct MollifiedPair {
     pair: u32,
     gradient: [Vec3; 4],
     weight: Real,
     edges: [Vec3; 2],
-    u: Vec3,
-    /// `∂s/∂y_k`.
-    s_gradient: [Vec3; 4],
     /// `m′ κ Ψ_N′`, of the cross terms `m′ κ Ψ_N′ (∇s ∇dᵀ + ∇d ∇sᵀ)`.
     cross: Real,
     /// `m″ κ Ψ_N`, of `m″ κ Ψ_N ∇s ∇sᵀ`.
@@ -133,22 +130,25 @@ impl MollifiedPair {
         [-ga, ga, -gb, gb]
     }
 
-    /// The rest of the mollified energy's Hessian applied to `δ`: `κ Ψ m′` times the bilinear
-    /// part of `∇²s` (`δᵀ∇²s δ = 2‖δu‖² + 4 u·(δe_a × δe_b)`), the cross terms and
-    /// `m″ κ Ψ ∇s ∇sᵀ` (`g` the pair's geometry, `∇_k d = c_k n`).
-    fn exact_rest(&self, d: [Vec3; 4], g: &PairGeometry) -> [Vec3; 4] {
+    /// The mollified energy's Hessian beyond the Gauss–Newton part scaled by `m`, applied to
+    /// `δ`: [`MollifiedPair::product`], `κ Ψ m′` times the bilinear part of `∇²s`
+    /// (`δᵀ∇²s δ = 2‖δu‖² + 4 u·(δe_a × δe_b)`), the cross terms and `m″ κ Ψ ∇s ∇sᵀ` (`g` the
+    /// pair's geometry, `∇_k d = c_k n`).
+    fn exact_product(&self, d: [Vec3; 4], g: &PairGeometry) -> [Vec3; 4] {
+        let [ea, eb] = self.edges;
+        let u = ea.cross(eb);
+        let s_gradient = s_gradient(self.edges, u);
         let (da, db) = (d[1] - d[0], d[3] - d[2]);
-        let half = 0.5 * self.weight; // κ Ψ m′
-        let (ba, bb) = (
-            db.cross(self.u) * (2.0 * half),
-            self.u.cross(da) * (2.0 * half),
-        );
-        let along_s: Real = (0..4).map(|k| self.s_gradient[k].dot(d[k])).sum();
-        let along_d: Real = (0..4).map(|k| g.coefficients[k] * g.normal.dot(d[k])).sum();
+        // 2 × ½ weight = 2 κ Ψ m′ / 2 … times 2 δe × u
+        let (ba, bb) = (db.cross(u) * self.weight, u.cross(da) * self.weight);
+        let along_s: Real = (0..4).map(|k| s_gradient[k].dot(d[k])).sum();
+        let along_d = g.along(&d);
         let bilinear = [-ba, ba, -bb, bb];
+        let gauss_newton = self.product(d);
         [0, 1, 2, 3].map(|k| {
-            bilinear[k]
-                + self.s_gradient[k] * (self.cross * along_d + self.curvature * along_s)
+            gauss_newton[k]
+                + bilinear[k]
+                + s_gradient[k] * (self.cross * along_d + self.curvature * along_s)
                 + g.normal * (g.coefficients[k] * self.cross * along_s)
         })
     }
@@ -208,15 +208,14 @@ impl Mollifier {
 
     /// `m′(s) ∂s/∂x_k`.
     pub fn gradient(&self) -> [Vec3; 4] {
-        self.s_gradient().map(|g| g * self.slope)
+        s_gradient(self.edges, self.u).map(|g| g * self.slope)
     }
+}
 
-    /// `∂s/∂x_k` (`∂s/∂e_a = 2 e_b × u`, `∂s/∂e_b = 2 u × e_a`).
-    pub fn s_gradient(&self) -> [Vec3; 4] {
-        let ([ea, eb], u) = (self.edges, self.u);
-        let (da, db) = (eb.cross(u) * 2.0, u.cross(ea) * 2.0);
-        [-da, da, -db, db]
-    }
+/// `∂s/∂x_k` of `s = ‖u‖²`, `u = e_a × e_b` (`∂s/∂e_a = 2 e_b × u`, `∂s/∂e_b = 2 u × e_a`).
+fn s_gradient([ea, eb]: [Vec3; 2], u: Vec3) -> [Vec3; 4] {
+    let (da, db) = (eb.cross(u) * 2.0, u.cross(ea) * 2.0);
+    [-da, da, -db, db]
 }
 
 /// `m κ Ψ_N` of a pair at `y` (`psi` = `κ Ψ_N(d)`; [`Mollifier`]).
@@ -347,8 +346,8 @@ impl ContactBarrier {
                 let d = pair
                     .vertices
                     .map(|v| if free(v) { p[v as usize] } else { Vec3::ZERO });
-                let along: Real = (0..4).map(|k| g.coefficients[k] * g.normal.dot(d[k])).sum();
-                let bent = curvature.product(&d);
+                let along = g.along(&d);
+                let bent = g.curvature_product(curvature, &d);
                 [0, 1, 2, 3]
                     .map(|k| g.normal * (second * along * g.coefficients[k]) + bent[k] * first)
             })
@@ -360,12 +359,11 @@ impl ContactBarrier {
                 }
             }
         }
-        self.add_mollifier_product(model, p, hp);
         for m in &self.mollified {
             let vertices = self.pairs[m.pair as usize].vertices;
             let d = vertices.map(|v| if free(v) { p[v as usize] } else { Vec3::ZERO });
-            let rest = m.exact_rest(d, &self.geometry[m.pair as usize]);
-            for (&v, h) in vertices.iter().zip(rest) {
+            let h = m.exact_product(d, &self.geometry[m.pair as usize]);
+            for (&v, h) in vertices.iter().zip(h) {
                 if free(v) {
                     hp[v as usize] += h;
                 }
@@ -555,9 +553,11 @@ impl SelfContact {
         self.ensure_boxes(model, y);
         let near = self.pairs_within(y, |p| p.barrier.reach(), false);
         let (pairs, rest) = (&self.pairs, &model.rest_positions);
+        let exact = self.params.exact_hessian;
+        // (the pair, its geometry and curvature, m κ Ψ′, m κ Ψ″, m κ Ψ, the mollified pair)
         type Term = (
             ContactPair,
-            PairGeometry,
+            (PairGeometry, Option<DistanceCurvature>),
             Real,
             Real,
             Real,
@@ -567,12 +567,18 @@ impl SelfContact {
             .par_iter()
             .filter_map(|&i| {
                 let p = pairs[i as usize];
-                let g = p.geometry(y);
+                let (g, curvature) = if exact {
+                    let (g, c) = p.geometry_and_curvature(y);
+                    (g, Some(c))
+                } else {
+                    (p.geometry(y), None)
+                };
                 if g.distance >= p.barrier.reach() {
                     return None;
                 }
+                let g = (g, curvature);
                 let k = kappa(model, &p);
-                let (energy, first, second) = newton_pair_terms(&p.barrier, g.distance);
+                let (energy, first, second) = newton_pair_terms(&p.barrier, g.0.distance);
                 let (energy, first, second) = (k * energy, k * first, k * second);
                 Some(match Mollifier::at(&p, &p.gather(y), rest) {
                     None => (p, g, first, second, energy, None),
@@ -582,8 +588,6 @@ impl SelfContact {
                             gradient: m.gradient().map(|d| d * energy),
                             weight: 2.0 * energy * m.slope,
                             edges: m.edges,
-                            u: m.u,
-                            s_gradient: m.s_gradient(),
                             cross: m.slope * first,
                             curvature: m.curvature * energy,
                         };
@@ -598,25 +602,19 @@ impl SelfContact {
         out.first.clear();
         out.second.clear();
         out.mollified.clear();
+        out.curvatures.clear();
         out.energy = 0.0;
-        for (p, g, first, second, energy, mollified) in terms {
+        for (p, (g, curvature), first, second, energy, mollified) in terms {
             if let Some(mut mollified) = mollified {
                 mollified.pair = out.pairs.len() as u32;
                 out.mollified.push(mollified);
             }
             out.pairs.push(p);
             out.geometry.push(g);
+            out.curvatures.extend(curvature);
             out.first.push(first);
             out.second.push(second);
             out.energy += energy;
-        }
-        out.curvatures.clear();
-        if self.params.exact_hessian {
-            out.curvatures = out
-                .pairs
-                .par_iter()
-                .map(|p| p.curvature(y).unwrap_or_default())
-                .collect();
         }
         self.active_pairs = out.pairs.len();
         self.timings.local += clock.elapsed().as_secs_f64();
