@@ -27,13 +27,15 @@
 //! Hessian block is PSD (`f₁′ ≥ 0`).
 //! The step solves Coulomb's law with the normal force one step old (first order in h).
 //!
-//! **Step bound.** A trial `y + t x` keeps every gap above `KEEP` × its value at `y`: `t` is
-//! at most the conservative-advancement fraction (`ObstacleFrame::first_contact_at_end_within`,
-//! the obstacle at the step's end) at which a vertex's path comes that close, evaluated only
-//! where the 1-Lipschitz distance does not already rule it out.
+//! **Step bound.** A trial `y_j + t_j x_j` keeps every gap above `KEEP` × its value at `y`:
+//! each vertex's `t_j` is at most the conservative-advancement fraction
+//! (`ObstacleFrame::first_contact_at_end_within`, the obstacle at the step's end) at which its
+//! path comes that close, evaluated only where the 1-Lipschitz distance does not already rule
+//! it out.
 
 use super::local::ObstacleContact;
 use super::residual::STANDARD_GRAVITY;
+use super::CHUNK;
 use crate::contact::barrier::{log_barrier, log_barrier_derivative, log_barrier_second_derivative};
 use crate::math::{Real, Sym3, Vec3};
 use crate::model::obstacle_frame::{ObstacleFrame, PartCull};
@@ -52,6 +54,11 @@ pub const KEEP: Real = 0.1;
 /// a loaded vertex's gap shrink tenfold per step, until its barrier takes ~20 iterations to
 /// push it back: 8e4 weights on cloth-on-table's top).
 pub const INITIAL_KEEP: Real = 0.9;
+/// The least fraction of a step's descent that the step filtered per vertex must keep to be
+/// taken instead of the whole step's bound ([`bound_step`]): one vertex pressed against an
+/// obstacle held the whole cloth-pile to t = 0.04–0.3 per Newton iteration (frame 8: 4 → 1
+/// steps at the cap with the filter).
+pub const FILTERED_DESCENT: Real = 0.5;
 /// `ε_v` [m/s]: the sliding speed below which friction is a spring (module docs). At 1 mm/s
 /// the spring is ~1e4 × stiffer than a vertex's inertia at h = 1 ms and cloth-on-table left
 /// 195 of 510 steps at the cap (12 at 10 mm/s, with its drape within 0.3 mm of the
@@ -216,20 +223,66 @@ pub fn terms(
         .for_each(|(j, t)| *t = vertex_term(model, frames, y[j], j, &lags[j], h));
 }
 
-/// The largest `t ≤ 1` for which every vertex of `y + t x` keeps [`KEEP`] of its gap (module
-/// docs).
-pub fn step_bound(model: &Model, frames: &[ObstacleFrame], y: &[Vec3], x: &[Vec3]) -> Real {
+/// The obstacles' bound on a descent step `x` from `y` of a potential `G`, with `r = −∇G` and
+/// `slope = r·x > 0` (module docs): each vertex's move shortened to its own
+/// bound ([`vertex_step_bounds`], into `bounds`) where that keeps at least
+/// [`FILTERED_DESCENT`] of the descent (then `x` is the shortened step and `t = 1`), else the
+/// whole step's bound, the smallest of them (`x` unchanged). Returns `t` and the descent
+/// `r·x` of the step to take.
+pub fn bound_step(
+    model: &Model,
+    frames: &[ObstacleFrame],
+    (y, r, slope): (&[Vec3], &[Vec3], Real),
+    x: &mut [Vec3],
+    bounds: &mut [Real],
+) -> (Real, Real) {
     if frames.is_empty() {
-        return 1.0;
+        return (1.0, slope);
     }
-    y.par_iter()
-        .zip(x.par_iter())
-        .enumerate()
-        .map(|(j, (&a, &dx))| vertex_step_bound(model, frames, j, a, dx, KEEP))
-        .reduce(|| 1.0, Real::min)
+    vertex_step_bounds(model, frames, y, x, bounds);
+    let (moves, bounds_read) = (&*x, &*bounds);
+    // per fixed chunk, in chunk order: the same bits on any thread count
+    let partial: Vec<(Real, Real)> = (0..moves.len().div_ceil(CHUNK))
+        .into_par_iter()
+        .map(|c| {
+            let range = c * CHUNK..((c + 1) * CHUNK).min(moves.len());
+            range.fold((0.0, 1.0), |(sum, least): (Real, Real), j| {
+                let t = bounds_read[j];
+                (sum + r[j].dot(moves[j]) * t, least.min(t))
+            })
+        })
+        .collect();
+    let (filtered, least) = partial
+        .iter()
+        .fold((0.0, 1.0), |(a, l), (b, m)| (a + b, Real::min(l, *m)));
+    if least >= 1.0 {
+        (1.0, slope)
+    } else if filtered >= FILTERED_DESCENT * slope {
+        x.par_iter_mut()
+            .zip(bounds.par_iter())
+            .for_each(|(x, t)| *x *= *t);
+        (1.0, filtered)
+    } else {
+        (least, slope)
+    }
 }
 
-/// [`step_bound`] of free vertex `j` moving from `a` by `dx`, keeping `keep` (< 1) of its gaps.
+/// For each free vertex j, the largest `t ≤ 1` for which `y_j + t x_j` keeps [`KEEP`] of its
+/// gap (module docs; 1 where no obstacle is near), into `out`.
+pub fn vertex_step_bounds(
+    model: &Model,
+    frames: &[ObstacleFrame],
+    y: &[Vec3],
+    x: &[Vec3],
+    out: &mut [Real],
+) {
+    out.par_iter_mut()
+        .zip(y.par_iter().zip(x.par_iter()))
+        .enumerate()
+        .for_each(|(j, (t, (&a, &dx)))| *t = vertex_step_bound(model, frames, j, a, dx, KEEP));
+}
+
+/// [`vertex_step_bounds`] of free vertex `j` moving from `a` by `dx`, keeping `keep` (< 1) of its gaps.
 pub fn vertex_step_bound(
     model: &Model,
     frames: &[ObstacleFrame],
@@ -357,6 +410,56 @@ mod tests {
         assert!((t.gradient.length() / weight - LOAD).abs() < 1e-9);
     }
 
+    /// A vertex pressed against the ball shortens its own move, not the others' — unless its
+    /// move carries most of the descent, where the whole step is bounded.
+    #[test]
+    fn the_step_is_bounded_per_vertex_where_that_keeps_the_descent() {
+        let model = ball_model();
+        let frames = frames(&model, 0.0, 1e-3);
+        let xi = model.membrane(0).thickness;
+        let n = Vec3::Y;
+        let mut y: Vec<Vec3> = (0..model.masses.len())
+            .map(|j| Vec3::new(5.0, 5.0 + j as Real, 5.0))
+            .collect();
+        y[0] = n * (0.25 + xi); // on the clearance: g = FLOOR ξ
+        let free_move = Vec3::new(0.01, 0.0, 0.0);
+        let mut x = vec![free_move; y.len()];
+        x[0] = -n * 0.01; // into the ball, far past the floor
+        let r = x.clone(); // −∇G along the step: descent Σ |x_j|²
+        let slope = super::super::method::dot(&r, &x);
+        let mut bounds = vec![0.0; y.len()];
+        let (t, filtered) = bound_step(&model, &frames, (&y, &r, slope), &mut x, &mut bounds);
+        assert_eq!(t, 1.0);
+        assert!(
+            x[1..].iter().all(|&d| d == free_move),
+            "a free move was cut"
+        );
+        let gap_end = (y[0] + x[0]).length() - 0.25 - xi + FLOOR * xi;
+        assert!(
+            gap_end >= 0.99 * KEEP * FLOOR * xi && gap_end <= 1.5 * KEEP * FLOOR * xi,
+            "{gap_end}"
+        );
+        let expected = slope - 1e-4 + r[0].dot(x[0]);
+        assert!(
+            (filtered - expected).abs() <= 1e-12 * slope,
+            "{filtered} vs {expected}"
+        );
+        // the pressed vertex's move alone: shortening it loses the descent, so the whole step
+        // is bounded, by the same fraction
+        let mut x = vec![Vec3::ZERO; y.len()];
+        x[0] = -n * 0.01;
+        let r = x.clone();
+        let (t0, kept) = bound_step(&model, &frames, (&y, &r, 1e-4), &mut x, &mut bounds);
+        assert!(t0 > 0.0 && t0 < 0.1, "{t0}");
+        assert_eq!((x[0], kept), (-n * 0.01, 1e-4));
+        // nothing near an obstacle: the step as it is
+        x[0] = n * 0.01;
+        assert_eq!(
+            bound_step(&model, &frames, (&y, &r, 1e-4), &mut x, &mut bounds),
+            (1.0, 1e-4)
+        );
+    }
+
     #[test]
     fn the_step_bound_keeps_a_tenth_of_the_gap() {
         let model = ball_model();
@@ -368,7 +471,12 @@ mod tests {
         let mut x = vec![Vec3::ZERO; y.len()];
         y[0] = start;
         x[0] = -n * (0.01); // straight into the ball, far past the floor
-        let t = step_bound(&model, &frames, &y, &x);
+        let mut bounds = vec![0.0; y.len()];
+        let mut least = |x: &[Vec3]| {
+            vertex_step_bounds(&model, &frames, &y, x, &mut bounds);
+            bounds.iter().copied().fold(1.0, Real::min)
+        };
+        let t = least(&x);
         assert!(t > 0.0 && t < 1.0, "{t}");
         let g_end = vertex_term(&model, &frames, y[0] + x[0] * t, 0, &Lag::default(), 1e-3);
         assert!(g_end.energy.is_finite());
@@ -380,7 +488,7 @@ mod tests {
         );
         // a move away from the ball or along a far vertex is not bounded
         x[0] = n * 0.01;
-        assert_eq!(step_bound(&model, &frames, &y, &x), 1.0);
+        assert_eq!(least(&x), 1.0);
     }
 
     #[test]

@@ -18,9 +18,12 @@
 //!   gradient and a PSD 3×3 Hessian block per vertex, the block also in the preconditioner);
 //!   the iterate is not projected, and the obstacle contacts that friction and the residual's
 //!   reaction read are the vertices whose barrier acts.
-//! - Step: Armijo backtracking on `G`, from the largest fraction of the step that keeps every
-//!   vertex's barrier gap above a tenth of its value (`obstacle_barrier::step_bound`); the
-//!   trial's pass A (SVD, stresses, energy, Hessian data, barrier) is what the next iteration
+//! - Step: Armijo backtracking on `G`, from a step that keeps every vertex's barrier gap above
+//!   a tenth of its value (`obstacle_barrier::vertex_step_bounds`): each vertex's move
+//!   shortened to its own bound, unless that loses more than half the descent `−∇G·x`, then
+//!   the whole step shortened to the smallest bound (one vertex pressed against an obstacle
+//!   held the whole cloth-pile to t = 0.04–0.3 per iteration: 4 → 1 steps at the cap in
+//!   frame 8); the trial's pass A (SVD, stresses, energy, Hessian data, barrier) is what the next iteration
 //!   needs, so an accepted full step costs no extra pass.
 //! - Stops (in `Solver::step`) when the force residual of [`super::residual`] is below
 //!   `solver.force_tolerance`; this iteration measures it first and returns without moving.
@@ -80,6 +83,8 @@ pub struct NewtonScratch {
     trial_hessian: Vec<VertexHessian>,
     trial_energy: Vec<Real>,
     trial_obstacle: Vec<ObstacleTerm>,
+    /// Each vertex's step bound against the obstacles (`obstacle_barrier::bound_step`).
+    bounds: Vec<Real>,
     /// `r = −∇G`, the preconditioner `D⁻¹`, and the CG vectors.
     gradient: Vec<Vec3>,
     preconditioner: Vec<Sym3>,
@@ -140,6 +145,7 @@ impl NewtonScratch {
             trial_hessian: vec![VertexHessian::default(); n],
             trial_energy: vec![0.0; n],
             trial_obstacle: vec![ObstacleTerm::default(); n],
+            bounds: vec![1.0; n],
             gradient: vec![Vec3::ZERO; n],
             preconditioner: vec![Sym3::ZERO; n],
             x: vec![Vec3::ZERO; n],
@@ -416,7 +422,13 @@ impl Solver {
         if slope.is_nan() || slope <= 0.0 {
             return 0.0;
         }
-        let mut t = obstacle_barrier::step_bound(model, &frames, &self.iterate, &s.x);
+        let (mut t, slope) = obstacle_barrier::bound_step(
+            model,
+            &frames,
+            (&self.iterate, &s.gradient, slope),
+            &mut s.x,
+            &mut s.bounds,
+        );
         for _ in 0..MAX_BACKTRACKS {
             s.trial
                 .par_iter_mut()
