@@ -12,7 +12,9 @@
 //!   obstacle blocks, self-contact and friction are the iterate's; the step is still judged
 //!   by the exact force residual. Each product costs a sixth of the matrix-free one, and
 //!   cloth-over-ball's Newton iterations per step stayed 3.34 → 3.36 (lagging it across steps
-//!   instead raised them to 4.1). Forcing term (Eisenstat–Walker):
+//!   instead raised them to 4.1). Where an iteration cuts the residual by less than 4×
+//!   ([`STALE`]), the lagged matrix has gone stale (an impact, a fold) and the system is
+//!   assembled again at that iterate. Forcing term (Eisenstat–Walker):
 //!   `‖r − (M + h² H) p‖ ≤ min(½, √(‖r‖/‖r₀‖)) ‖r‖` with `r₀` the step's first residual.
 //! - Obstacles: in the potential, as the log barrier of [`super::obstacle_barrier`] (energy,
 //!   gradient and a PSD 3×3 Hessian block per vertex, the block also in the preconditioner);
@@ -55,6 +57,9 @@ const AUTO_SWITCH: usize = 10;
 /// choice 2 and `min(0.5, ‖r‖/‖r₀‖)` or its square root); near it, η = 0.3 × tolerance/residual
 /// (no tighter than the last iteration needs: 25 % fewer CG iterations on the dress).
 const FORCING: Real = 0.03;
+/// An iteration whose force residual is above this fraction of the last one's assembles the
+/// step's system again (`solver.preconditioner = "multigrid"` or `"auto"`: module docs).
+const STALE: Real = 0.25;
 /// Most halvings of the Newton step.
 const MAX_BACKTRACKS: usize = 20;
 /// Armijo's sufficient-decrease constant.
@@ -112,6 +117,13 @@ pub struct NewtonScratch {
     /// CG is preconditioned by the cycle and its product is the assembled matrix (module docs);
     /// else the product is matrix-free.
     multigrid_active: bool,
+    /// The force residual of the step's last iteration.
+    last_residual: Option<Real>,
+    /// Assemblies of the step's system so far, the pass B of the iteration of the last one,
+    /// and pass B's count in this step (from 1).
+    assemblies: usize,
+    assembled_at: usize,
+    pass_b: usize,
     /// This step's time in the Newton phases (`StepTimings`' parts of the global step).
     pub(super) phases: NewtonPhases,
 }
@@ -162,6 +174,10 @@ impl NewtonScratch {
             assembly: None,
             multigrid: None,
             multigrid_active: false,
+            last_residual: None,
+            assemblies: 0,
+            assembled_at: 0,
+            pass_b: 0,
             phases: NewtonPhases::default(),
         };
     }
@@ -170,6 +186,10 @@ impl NewtonScratch {
     pub fn begin_step(&mut self) {
         self.projected = false;
         self.multigrid_active = false;
+        self.last_residual = None;
+        self.assemblies = 0;
+        self.assembled_at = 0;
+        self.pass_b = 0;
         self.phases = NewtonPhases::default();
         self.lag_pending = true;
         self.terms_at.clear();
@@ -374,6 +394,19 @@ impl Solver {
         if worst <= self.params.force_tolerance {
             return 0.0;
         }
+        // the step's assembled (lagged) system gone stale: an iteration that cut the residual
+        // by less than 1/STALE (a Newton step to the forcing term cuts it ~30×) assembles again
+        // here (a landing's or a fold's steps: 0.8 → 0.1 % of the cloth-pile's steps at the
+        // cap over 120 frames, 3.0 → 0 % of the dress's over 20)
+        // (only a matrix assembled before the last step's start is blamed: a fresh one's slow
+        // step is the nonlinearity's, and assembling at every iterate then took 40 iterations
+        // where keeping it took 8, a squashed cloth at h = 1/30 s)
+        s.pass_b += 1;
+        let stale = s.assembled_at + 1 < s.pass_b;
+        if s.multigrid_active && stale && s.last_residual.is_some_and(|l| worst > STALE * l) {
+            self.set_up_multigrid(s, model, h2);
+        }
+        s.last_residual = Some(worst);
 
         // PCG on (M + h² H) x = r
         // multigrid: the system assembled and the hierarchy set up once per step (at its first
@@ -588,6 +621,8 @@ impl Solver {
             }
         });
         s.multigrid_active = true;
+        s.assemblies += 1;
+        s.assembled_at = s.pass_b;
         s.phases.assembly += clock.elapsed().as_secs_f64();
     }
 
@@ -754,6 +789,36 @@ mod tests {
             report.force_residual <= solver.params.force_tolerance,
             "{report:?}"
         );
+    }
+
+    /// A cloth squashed to 0.8 of its size springs back within one 1/60 s step, far from where
+    /// the multigrid's system was assembled: where the lagged matrix slows the iteration it is
+    /// assembled again, and the step is solved in 9 Newton iterations (with the first
+    /// iterate's matrix kept for the step, and again after projecting ℍ, it took 32).
+    #[test]
+    fn a_stale_assembled_system_is_assembled_again() {
+        let (model, mut state, params) = newton_scene(
+            "hanging-cloth",
+            &[
+                "solver.preconditioner=multigrid",
+                "solver.time_step=0.0166",
+                "solver.max_iterations=40",
+            ],
+        );
+        let centre = model.rest_positions.iter().sum::<Vec3>() / model.vertex_count() as Real;
+        for (j, p) in state.positions.iter_mut().enumerate() {
+            if !model.kinematic[j] {
+                *p = centre + (*p - centre) * 0.8;
+            }
+        }
+        let mut solver = Solver::new(&model, params, &state);
+        let report = solver.step(&model, &mut state).unwrap();
+        assert!(
+            report.force_residual <= solver.params.force_tolerance,
+            "{report:?}"
+        );
+        assert!(solver.newton.assemblies >= 3, "{report:?}");
+        assert!(report.iterations <= 12, "{report:?}");
     }
 
     /// The step's reported force residual, taken from its last pass B where the iterate ended
