@@ -764,23 +764,28 @@ mod tests {
         (built.model, built.state, loaded.scene.solver_params())
     }
 
+    /// One step of the ci hanging cloth with its free vertices squashed towards their centre
+    /// by `factor`, under `newton-pcg` with `sets`.
+    fn squashed_cloth_step(factor: Real, sets: &[&str]) -> (Solver, crate::solver::StepReport) {
+        let (model, mut state, params) = newton_scene("hanging-cloth", sets);
+        let centre = model.rest_positions.iter().sum::<Vec3>() / model.vertex_count() as Real;
+        for (j, p) in state.positions.iter_mut().enumerate() {
+            if !model.kinematic[j] {
+                *p = centre + (*p - centre) * factor;
+            }
+        }
+        let mut solver = Solver::new(&model, params, &state);
+        let report = solver.step(&model, &mut state).unwrap();
+        (solver, report)
+    }
+
     /// A cloth squashed to half its size with a 1 s step, where the mass term no longer
     /// outweighs the twist modes' negative stiffness: CG meets it, and the step goes on with ℍ
     /// projected and is still solved (slowly: ~180 Newton iterations).
     #[test]
     fn a_system_that_is_not_positive_definite_is_solved_projected() {
-        let (model, mut state, params) = newton_scene(
-            "hanging-cloth",
-            &["solver.time_step=1.0", "solver.max_iterations=400"],
-        );
-        let centre = model.rest_positions.iter().sum::<Vec3>() / model.vertex_count() as Real;
-        for (j, p) in state.positions.iter_mut().enumerate() {
-            if !model.kinematic[j] {
-                *p = centre + (*p - centre) * 0.5;
-            }
-        }
-        let mut solver = Solver::new(&model, params, &state);
-        let report = solver.step(&model, &mut state).unwrap();
+        let (solver, report) =
+            squashed_cloth_step(0.5, &["solver.time_step=1.0", "solver.max_iterations=400"]);
         assert!(
             solver.newton.projected,
             "the system stayed positive definite"
@@ -797,22 +802,14 @@ mod tests {
     /// iterate's matrix kept for the step, and again after projecting ℍ, it took 32).
     #[test]
     fn a_stale_assembled_system_is_assembled_again() {
-        let (model, mut state, params) = newton_scene(
-            "hanging-cloth",
+        let (solver, report) = squashed_cloth_step(
+            0.8,
             &[
                 "solver.preconditioner=multigrid",
                 "solver.time_step=0.0166",
                 "solver.max_iterations=40",
             ],
         );
-        let centre = model.rest_positions.iter().sum::<Vec3>() / model.vertex_count() as Real;
-        for (j, p) in state.positions.iter_mut().enumerate() {
-            if !model.kinematic[j] {
-                *p = centre + (*p - centre) * 0.8;
-            }
-        }
-        let mut solver = Solver::new(&model, params, &state);
-        let report = solver.step(&model, &mut state).unwrap();
         assert!(
             report.force_residual <= solver.params.force_tolerance,
             "{report:?}"
