@@ -224,11 +224,11 @@ pub fn terms(
 }
 
 /// The obstacles' bound on a descent step `x` from `y` of a potential `G`, with `r = −∇G` and
-/// `slope = r·x > 0` (module docs): each vertex's move shortened to its own
-/// bound ([`vertex_step_bounds`], into `bounds`) where that keeps at least
-/// [`FILTERED_DESCENT`] of the descent (then `x` is the shortened step and `t = 1`), else the
-/// whole step's bound, the smallest of them (`x` unchanged). Returns `t` and the descent
-/// `r·x` of the step to take.
+/// `slope = r·x > 0` (module docs): each vertex's move shortened to its own bound `t_j`, the
+/// largest `t ≤ 1` for which `y_j + t x_j` keeps [`KEEP`] of its gap (into `bounds`), where
+/// that keeps at least [`FILTERED_DESCENT`] of the descent (then `x` is the shortened step and
+/// `t = 1`), else the whole step's bound, the smallest `t_j` (`x` unchanged). Returns `t` and
+/// the descent `r·x` of the step to take.
 pub fn bound_step(
     model: &Model,
     frames: &[ObstacleFrame],
@@ -239,17 +239,20 @@ pub fn bound_step(
     if frames.is_empty() {
         return (1.0, slope);
     }
-    vertex_step_bounds(model, frames, y, x, bounds);
-    let (moves, bounds_read) = (&*x, &*bounds);
-    // per fixed chunk, in chunk order: the same bits on any thread count
-    let partial: Vec<(Real, Real)> = (0..moves.len().div_ceil(CHUNK))
-        .into_par_iter()
-        .map(|c| {
-            let range = c * CHUNK..((c + 1) * CHUNK).min(moves.len());
-            range.fold((0.0, 1.0), |(sum, least): (Real, Real), j| {
-                let t = bounds_read[j];
-                (sum + r[j].dot(moves[j]) * t, least.min(t))
-            })
+    // (filtered descent, least bound) per fixed chunk, summed in chunk order: the same bits on
+    // any thread count
+    let moves = &*x;
+    let partial: Vec<(Real, Real)> = bounds
+        .par_chunks_mut(CHUNK)
+        .enumerate()
+        .map(|(c, ts)| {
+            let mut sum_least: (Real, Real) = (0.0, 1.0);
+            for (k, t) in ts.iter_mut().enumerate() {
+                let j = c * CHUNK + k;
+                *t = vertex_step_bound(model, frames, j, y[j], moves[j], KEEP);
+                sum_least = (sum_least.0 + r[j].dot(moves[j]) * *t, sum_least.1.min(*t));
+            }
+            sum_least
         })
         .collect();
     let (filtered, least) = partial
@@ -267,22 +270,8 @@ pub fn bound_step(
     }
 }
 
-/// For each free vertex j, the largest `t ≤ 1` for which `y_j + t x_j` keeps [`KEEP`] of its
-/// gap (module docs; 1 where no obstacle is near), into `out`.
-pub fn vertex_step_bounds(
-    model: &Model,
-    frames: &[ObstacleFrame],
-    y: &[Vec3],
-    x: &[Vec3],
-    out: &mut [Real],
-) {
-    out.par_iter_mut()
-        .zip(y.par_iter().zip(x.par_iter()))
-        .enumerate()
-        .for_each(|(j, (t, (&a, &dx)))| *t = vertex_step_bound(model, frames, j, a, dx, KEEP));
-}
-
-/// [`vertex_step_bounds`] of free vertex `j` moving from `a` by `dx`, keeping `keep` (< 1) of its gaps.
+/// [`bound_step`]'s `t_j` of free vertex `j` moving from `a` by `dx`, keeping `keep` (< 1) of
+/// its gaps.
 pub fn vertex_step_bound(
     model: &Model,
     frames: &[ObstacleFrame],
@@ -471,10 +460,20 @@ mod tests {
         let mut x = vec![Vec3::ZERO; y.len()];
         y[0] = start;
         x[0] = -n * (0.01); // straight into the ball, far past the floor
+                            // (one vertex moving: shortening its move alone would lose the descent, so the bound
+                            // is the whole step's)
         let mut bounds = vec![0.0; y.len()];
         let mut least = |x: &[Vec3]| {
-            vertex_step_bounds(&model, &frames, &y, x, &mut bounds);
-            bounds.iter().copied().fold(1.0, Real::min)
+            let mut x = x.to_vec();
+            let slope = super::super::method::dot(&x, &x);
+            bound_step(
+                &model,
+                &frames,
+                (&y, &x.clone(), slope),
+                &mut x,
+                &mut bounds,
+            )
+            .0
         };
         let t = least(&x);
         assert!(t > 0.0 && t < 1.0, "{t}");

@@ -21,12 +21,12 @@
 //!   the iterate is not projected, and the obstacle contacts that friction and the residual's
 //!   reaction read are the vertices whose barrier acts.
 //! - Step: Armijo backtracking on `G`, from a step that keeps every vertex's barrier gap above
-//!   a tenth of its value (`obstacle_barrier::vertex_step_bounds`): each vertex's move
+//!   a tenth of its value (`obstacle_barrier::bound_step`): each vertex's move
 //!   shortened to its own bound, unless that loses more than half the descent `−∇G·x`, then
 //!   the whole step shortened to the smallest bound (one vertex pressed against an obstacle
 //!   held the whole cloth-pile to t = 0.04–0.3 per iteration: 4 → 1 steps at the cap in
-//!   frame 8); the trial's pass A (SVD, stresses, energy, Hessian data, barrier) is what the next iteration
-//!   needs, so an accepted full step costs no extra pass.
+//!   frame 8); the trial's pass A (SVD, stresses, energy, Hessian data, barrier) is what the
+//!   next iteration needs, so an accepted full step costs no extra pass.
 //! - Stops (in `Solver::step`) when the force residual of [`super::residual`] is below
 //!   `solver.force_tolerance`; this iteration measures it first and returns without moving.
 
@@ -119,11 +119,9 @@ pub struct NewtonScratch {
     multigrid_active: bool,
     /// The force residual of the step's last iteration.
     last_residual: Option<Real>,
-    /// Assemblies of the step's system so far, the pass B of the iteration of the last one,
-    /// and pass B's count in this step (from 1).
+    /// Assemblies of the step's system so far, and the iterations (pass B) since the last.
     assemblies: usize,
-    assembled_at: usize,
-    pass_b: usize,
+    matrix_age: usize,
     /// This step's time in the Newton phases (`StepTimings`' parts of the global step).
     pub(super) phases: NewtonPhases,
 }
@@ -176,8 +174,7 @@ impl NewtonScratch {
             multigrid_active: false,
             last_residual: None,
             assemblies: 0,
-            assembled_at: 0,
-            pass_b: 0,
+            matrix_age: 0,
             phases: NewtonPhases::default(),
         };
     }
@@ -188,8 +185,7 @@ impl NewtonScratch {
         self.multigrid_active = false;
         self.last_residual = None;
         self.assemblies = 0;
-        self.assembled_at = 0;
-        self.pass_b = 0;
+        self.matrix_age = 0;
         self.phases = NewtonPhases::default();
         self.lag_pending = true;
         self.terms_at.clear();
@@ -401,8 +397,9 @@ impl Solver {
         // (only a matrix assembled before the last step's start is blamed: a fresh one's slow
         // step is the nonlinearity's, and assembling at every iterate then took 40 iterations
         // where keeping it took 8, a squashed cloth at h = 1/30 s)
-        s.pass_b += 1;
-        let stale = s.assembled_at + 1 < s.pass_b;
+        // (age 1: the last step started where the matrix was assembled)
+        s.matrix_age += 1;
+        let stale = s.matrix_age >= 2;
         if s.multigrid_active && stale && s.last_residual.is_some_and(|l| worst > STALE * l) {
             self.set_up_multigrid(s, model, h2);
         }
@@ -622,7 +619,7 @@ impl Solver {
         });
         s.multigrid_active = true;
         s.assemblies += 1;
-        s.assembled_at = s.pass_b;
+        s.matrix_age = 0;
         s.phases.assembly += clock.elapsed().as_secs_f64();
     }
 

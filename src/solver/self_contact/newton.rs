@@ -576,10 +576,10 @@ impl SelfContact {
                 if g.distance >= p.barrier.reach() {
                     return None;
                 }
-                let g = (g, curvature);
                 let k = kappa(model, &p);
-                let (energy, first, second) = newton_pair_terms(&p.barrier, g.0.distance);
+                let (energy, first, second) = newton_pair_terms(&p.barrier, g.distance);
                 let (energy, first, second) = (k * energy, k * first, k * second);
+                let g = (g, curvature);
                 Some(match Mollifier::at(&p, &p.gather(y), rest) {
                     None => (p, g, first, second, energy, None),
                     Some(m) => {
