@@ -122,6 +122,25 @@ fn resumed_contact_run_matches_an_uninterrupted_one_bit_for_bit() {
 }
 
 #[test]
+fn resumed_bdf2_run_matches_an_uninterrupted_one_bit_for_bit() {
+    // BDF2 reads the last step's start and its correction (checkpointed); the cloth lands on
+    // the ball in frame 8
+    compare_runs(
+        &[
+            "cloth-over-ball",
+            "--set",
+            "quality=ci",
+            "--set",
+            "solver.integrator=bdf2",
+        ],
+        9,
+        13,
+        "bdf2",
+        false,
+    );
+}
+
+#[test]
 fn resumed_twisting_cylinder_matches_bit_for_bit() {
     // (its ci frames have no self-contact pairs yet; the handles' motion and the step's
     // broad phase still carry over)

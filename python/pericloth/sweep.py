@@ -47,6 +47,7 @@ RESULT_COLUMNS = [
     "pericloth_version",
     "git_commit",
     "solver_method",
+    "solver_integrator",
     "threads",
     "backend",
 ]
@@ -132,7 +133,14 @@ def _summarise(stats_lines: list[dict[str, Any]], wall_seconds: float) -> dict[s
         "steps_at_cap": sum(s.get("steps_at_cap", 0) for s in later),
         "steps_unsolved": sum(s.get("steps_unsolved", 0) for s in later),
     }
-    for key in ("pericloth_version", "git_commit", "solver_method", "threads", "backend"):
+    for key in (
+        "pericloth_version",
+        "git_commit",
+        "solver_method",
+        "solver_integrator",
+        "threads",
+        "backend",
+    ):
         row[key] = last.get(key)
     return row
 

@@ -2,7 +2,7 @@
 //! so that `pericloth run --resume DIR` continues a stopped run from its last frame with
 //! everything the next step needs: the [`State`](crate::model::State) (positions, velocities,
 //! time), the frame index, and the solver's [`PersistentState`] (descent α, Chebyshev ρ,
-//! `newton-pcg`'s previous velocities,
+//! `newton-pcg`'s previous velocities, BDF2's previous positions,
 //! self-contact's broad phase, certified configuration and distance bounds). All floats are
 //! stored as their IEEE-754 bits, so the resumed frames match an uninterrupted run bit for bit.
 //!
@@ -20,7 +20,9 @@
 //! mesh format (u8), certify (u8), strings (u64 length + UTF-8) for the scene's base
 //! directory, the pericloth version and git commit that wrote it; time (f64); vertex count,
 //! positions and velocities (3 × f64 each); descent α, Chebyshev ρ; previous-velocities flag
-//! (u8) and when set `newton-pcg`'s velocities at the last step's start (3 × f64 per vertex);
+//! (u8: 0 none, 1 velocities, 2 velocities and positions) and when set `newton-pcg`'s
+//! velocities at the last step's start (3 × f64 per vertex), then with 2 BDF2's positions
+//! there and that step's correction `y − ỹ` (3 × f64 per vertex each);
 //! self-contact flag (u8) and
 //! when set: query boxes (6 × f64 per vertex), the membrane count and per membrane the mean
 //! its boxes are relative to (3 × f64), the frame budget (f64), pair count and per pair
@@ -158,8 +160,23 @@ pub fn encode(c: &Checkpoint) -> Vec<u8> {
     p.vec3s(&c.velocities);
     p.f64(c.solver.descent_step);
     p.f64(c.solver.chebyshev_rho);
-    p.u8(u8::from(!c.solver.previous_velocities.is_empty()));
-    p.vec3s(&c.solver.previous_velocities);
+    let history = &c.solver;
+    let flag = match (
+        history.previous_velocities.is_empty(),
+        history.previous_positions.is_empty(),
+    ) {
+        (true, _) => 0,
+        (false, true) => 1,
+        (false, false) => 2,
+    };
+    p.u8(flag);
+    if flag > 0 {
+        p.vec3s(&history.previous_velocities);
+    }
+    if flag == 2 {
+        p.vec3s(&history.previous_positions);
+        p.vec3s(&history.previous_correction);
+    }
     match &c.solver.self_contact {
         None => p.u8(0),
         Some(s) => {
@@ -332,13 +349,27 @@ pub fn decode(bytes: &[u8]) -> std::result::Result<Checkpoint, String> {
     }
     let descent_step = r.f64("descent step")?;
     let chebyshev_rho = r.f64("Chebyshev rho")?;
-    let previous_velocities = match r.u8("previous-velocities flag")? {
-        0 => Vec::new(),
-        1 => r.vec3s(n, "previous velocities")?,
+    let flag = r.u8("previous-velocities flag")?;
+    let (previous_velocities, previous_positions, previous_correction) = match flag {
+        0 => (Vec::new(), Vec::new(), Vec::new()),
+        1 => (r.vec3s(n, "previous velocities")?, Vec::new(), Vec::new()),
+        2 => (
+            r.vec3s(n, "previous velocities")?,
+            r.vec3s(n, "previous positions")?,
+            r.vec3s(n, "previous corrections")?,
+        ),
         other => return Err(format!("unknown previous-velocities flag {other}")),
     };
     if let Some(j) = previous_velocities.iter().position(|v| !v.is_finite()) {
         return Err(format!("the previous velocity of vertex {j} is not finite"));
+    }
+    for (what, values) in [
+        ("previous position", &previous_positions),
+        ("previous correction", &previous_correction),
+    ] {
+        if let Some(j) = values.iter().position(|v| !v.is_finite()) {
+            return Err(format!("the {what} of vertex {j} is not finite"));
+        }
     }
     let self_contact = match r.u8("self-contact flag")? {
         0 => None,
@@ -414,6 +445,8 @@ pub fn decode(bytes: &[u8]) -> std::result::Result<Checkpoint, String> {
             descent_step,
             chebyshev_rho,
             previous_velocities,
+            previous_positions,
+            previous_correction,
             self_contact,
         },
     })
@@ -472,6 +505,8 @@ mod tests {
                 descent_step: 0.7,
                 chebyshev_rho: 0.95,
                 previous_velocities: positions.iter().map(|p| *p * 0.5).collect(),
+                previous_positions: positions.iter().map(|p| *p * 0.25).collect(),
+                previous_correction: positions.iter().map(|p| *p * 1e-7).collect(),
                 self_contact: self_contact.then(|| SelfContactState {
                     boxes: positions
                         .iter()

@@ -39,6 +39,8 @@ pub struct Provenance {
     pub commit: String,
     /// `solver.method`.
     pub method: String,
+    /// `solver.integrator`.
+    pub integrator: String,
     /// Worker threads of the pool the run uses.
     pub threads: usize,
     /// Where the simulation runs: `cpu`, or `gpu: ` and the adapter.
@@ -46,10 +48,11 @@ pub struct Provenance {
 }
 
 /// The provenance keys of every `stats.jsonl` line.
-pub const PROVENANCE_STATS_KEYS: [&str; 5] = [
+pub const PROVENANCE_STATS_KEYS: [&str; 6] = [
     "pericloth_version",
     "git_commit",
     "solver_method",
+    "solver_integrator",
     "threads",
     "backend",
 ];
@@ -61,6 +64,7 @@ impl Provenance {
             version: VERSION.into(),
             commit: GIT_COMMIT.into(),
             method: scene.solver.method.name().into(),
+            integrator: scene.solver.integrator.name().into(),
             threads: rayon::current_num_threads(),
             backend: "cpu".into(),
         }
@@ -86,6 +90,7 @@ impl Provenance {
             Value::from(self.version.as_str()),
             Value::from(self.commit.as_str()),
             Value::from(self.method.as_str()),
+            Value::from(self.integrator.as_str()),
             Value::from(self.threads),
             Value::from(self.backend.as_str()),
         ];

@@ -66,7 +66,7 @@ impl Solver {
         state: &State,
         iterations: usize,
     ) -> Result<ConvergenceTrace> {
-        let h = self.params.time_step;
+        let h = self.params.potential_step();
         self.begin_step(model, state);
         let mut trace = ConvergenceTrace {
             potential: vec![incremental_potential(

@@ -85,6 +85,42 @@ impl Preconditioner {
     }
 }
 
+/// The time integrator (`solver.integrator`): what the step's incremental potential
+/// `G(y) = ½ ‖y − ỹ‖²_M + ĥ² E(y)` and the velocity update are.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Integrator {
+    /// Backward Euler (the paper's): `ĥ = h`, `ỹ = x + h v + h² a_ext`, `v' = (y − x)/h`.
+    /// First order; its numerical damping grows with h.
+    #[default]
+    ImplicitEuler,
+    /// BDF2 (`newton-pcg` only): `ĥ = 2h/3`, `ỹ = (4x − x₋)/3 + ĥ (4v − v₋)/3 + ĥ² a_ext`,
+    /// `v' = (3y − 4x + x₋)/(2h)` with `(x₋, v₋)` the last step's start. Second order: exact
+    /// for a free fall, far less damping at a given h. Its first step (no last step) takes
+    /// the history of a motion under the external forces alone, `x₋ = x − h v + h² a_ext/2`,
+    /// `v₋ = v − h a_ext`, i.e. `ỹ = x + h v + h² a_ext/2` (`x₋ = x − h v`, `v₋ = v` left a
+    /// free fall `h g/2` slow for good, implicit Euler's lag).
+    Bdf2,
+}
+
+impl Integrator {
+    /// The name used in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Integrator::ImplicitEuler => "implicit-euler",
+            Integrator::Bdf2 => "bdf2",
+        }
+    }
+
+    /// `ĥ`, the step that scales the potential's energies (`ĥ²`) for a time step `h`.
+    pub fn potential_step(self, h: Real) -> Real {
+        match self {
+            Integrator::ImplicitEuler => h,
+            Integrator::Bdf2 => 2.0 * h / 3.0,
+        }
+    }
+}
+
 impl SolverMethod {
     /// Every method, in the order the reports list them.
     pub const ALL: [SolverMethod; 7] = [

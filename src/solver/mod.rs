@@ -47,7 +47,7 @@ use crate::math::{Mat3, Real, Sym3, Vec3};
 use crate::model::{Model, State};
 use kernels::{NeighborTerms, VertexTerms};
 use method::{copy_into, Acceleration, CHECK_INTERVAL};
-pub use method::{Preconditioner, SolverMethod};
+pub use method::{Integrator, Preconditioner, SolverMethod};
 pub use persistent::PersistentState;
 use rayon::prelude::*;
 use self_contact::SelfContact;
@@ -60,6 +60,8 @@ use std::time::Instant;
 pub struct SolverParams {
     /// Time step h [s].
     pub time_step: Real,
+    /// The time integrator (`implicit-euler`, `bdf2`; [`Integrator`]).
+    pub integrator: Integrator,
     /// Most global iterations per step.
     pub max_iterations: usize,
     /// Convergence: stop when the largest force residual ([`residual`]) is at most this, relative
@@ -94,6 +96,7 @@ impl Default for SolverParams {
     fn default() -> Self {
         SolverParams {
             time_step: 1e-3,
+            integrator: Integrator::ImplicitEuler,
             max_iterations: 50,
             force_tolerance: 1e-2,
             tolerance: 0.0,
@@ -112,12 +115,25 @@ impl Default for SolverParams {
 }
 
 impl SolverParams {
+    /// `ĥ`: the step that scales the incremental potential's energies by `ĥ²`
+    /// ([`Integrator::potential_step`]).
+    pub fn potential_step(&self) -> Real {
+        self.integrator.potential_step(self.time_step)
+    }
+
     /// Checks the settings; the message names the key.
     pub fn validate(&self) -> std::result::Result<(), String> {
         if !(self.time_step.is_finite() && self.time_step > 0.0) {
             return Err(format!(
                 "solver.time_step must be > 0, got {}",
                 self.time_step
+            ));
+        }
+        if self.integrator == Integrator::Bdf2 && self.method != SolverMethod::NewtonPcg {
+            return Err(format!(
+                "solver.integrator = \"bdf2\" needs solver.method = \"newton-pcg\", got \"{}\" \
+                 (the other methods integrate with implicit Euler)",
+                self.method.name()
             ));
         }
         if self.max_iterations == 0 {
@@ -263,6 +279,14 @@ pub struct Solver {
     /// `newton-pcg`: the velocities at the start of the last step (empty before the first)
     /// and the step's start guess before the obstacles' projection.
     previous_velocities: Vec<Vec3>,
+    /// `solver.integrator = "bdf2"`: the positions at the start of the last step (`x₋`; empty
+    /// before the first).
+    previous_positions: Vec<Vec3>,
+    /// … and that step's `y − ỹ`, which the next step's start guess carries over
+    /// ([`Solver::extrapolate_start`]).
+    previous_correction: Vec<Vec3>,
+    /// BDF2's velocity update, before it replaces the state's.
+    final_velocities: Vec<Vec3>,
     guess: Vec<Vec3>,
     /// Records the incremental potential after each iteration when set (tests, Fig. 4).
     pub potential_trace: Option<Vec<Real>>,
@@ -314,6 +338,9 @@ impl Solver {
             self_contact: Self::new_self_contact(model, &params),
             previous: Vec::new(),
             previous_velocities: Vec::new(),
+            previous_positions: Vec::new(),
+            previous_correction: Vec::new(),
+            final_velocities: Vec::new(),
             guess: Vec::new(),
             potential_trace: None,
             acceleration: Acceleration::default(),
@@ -335,7 +362,8 @@ impl Solver {
         SelfContact::new(
             model,
             &params.contact,
-            params.time_step,
+            // the pair weights are the barrier's share of G, scaled by ĥ²
+            params.potential_step(),
             !params.method.has_contact_potential(),
         )
     }
@@ -450,14 +478,46 @@ impl Solver {
             };
         timings.global += clock.elapsed().as_secs_f64();
         let inv_h = 1.0 / h;
+        let bdf2 = self.params.integrator == Integrator::Bdf2;
+        if bdf2 {
+            // v' = (3y − 4x + x₋)/(2h), with the first step's x₋ = x − h v + h² a_ext/2
+            let (x, v) = (&state.positions, &state.velocities);
+            let history = self.previous_positions.len() == x.len();
+            let previous = &self.previous_positions;
+            let g = model.gravity;
+            self.final_velocities.resize(self.iterate.len(), Vec3::ZERO);
+            self.final_velocities
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(j, out)| {
+                    let before = if history {
+                        previous[j]
+                    } else {
+                        let accel = g + model.external_forces[j] / model.masses[j];
+                        x[j] - v[j] * h + accel * (0.5 * h * h)
+                    };
+                    *out = (self.iterate[j] * 3.0 - x[j] * 4.0 + before) * (0.5 * inv_h);
+                });
+            self.previous_positions.clone_from(&state.positions);
+            self.previous_correction
+                .resize(self.iterate.len(), Vec3::ZERO);
+            self.previous_correction
+                .par_iter_mut()
+                .zip(self.iterate.par_iter().zip(self.predicted.par_iter()))
+                .for_each(|(d, (y, p))| *d = *y - *p);
+        }
         if self.params.method == SolverMethod::NewtonPcg {
             self.previous_velocities.clone_from(&state.velocities);
         }
-        state
-            .velocities
-            .par_iter_mut()
-            .zip(self.iterate.par_iter().zip(state.positions.par_iter()))
-            .for_each(|(v, (y1, y0))| *v = (*y1 - *y0) * inv_h);
+        if bdf2 {
+            state.velocities.copy_from_slice(&self.final_velocities);
+        } else {
+            state
+                .velocities
+                .par_iter_mut()
+                .zip(self.iterate.par_iter().zip(state.positions.par_iter()))
+                .for_each(|(v, (y1, y0))| *v = (*y1 - *y0) * inv_h);
+        }
         state.positions.copy_from_slice(&self.iterate);
         state.time = t1;
         timings.global += begin;
@@ -601,7 +661,7 @@ impl Solver {
             &self.inertia,
             &self.predicted,
             &self.iterate,
-            self.params.time_step,
+            self.params.potential_step(),
         )
     }
 
@@ -714,8 +774,24 @@ impl Solver {
     /// `y⁰ = x + h (2v − v_prev)` (= `x + h v + h² a_prev`), not at the inertial prediction `ỹ`
     /// (which stays the potential's target): on the cloth draped over the ball 14 % fewer Newton
     /// iterations per step (4.28 → 3.66, frames 0–32). The first step, without a previous
-    /// one, starts at `ỹ`.
+    /// one, starts at `ỹ`. Under BDF2: `y⁰ = ỹ + (y_prev − ỹ_prev)`, the last step's
+    /// correction to its prediction carried over (`ĥ² (a_prev − a_ext)`), which is the same
+    /// start under implicit Euler, and exact under BDF2 wherever the forces stay as they were —
+    /// a free fall, from any history (`x + h (3v − v_prev)/2`, exact for a free fall once the
+    /// history is, still took 1.8 Newton iterations per free-fall step on drop2500 against
+    /// implicit Euler's 1, its first step's history `x₋ = x − h v` being off by `h² g/2`).
     fn extrapolate_start(&mut self, model: &Model, state: &State) {
+        if self.params.integrator == Integrator::Bdf2 {
+            let correction = &self.previous_correction;
+            if correction.len() == self.iterate.len() {
+                self.iterate.par_iter_mut().enumerate().for_each(|(j, y)| {
+                    if !model.kinematic[j] {
+                        *y += correction[j];
+                    }
+                });
+            }
+            return;
+        }
         if self.previous_velocities.len() != self.iterate.len() {
             return;
         }
@@ -836,13 +912,28 @@ impl Solver {
     /// `ỹ`; kinematic vertices get their prescribed position at `t1`.
     fn predict(&mut self, model: &Model, state: &State, t1: Real) {
         let h = self.params.time_step;
+        let hat = self.params.potential_step();
         let g = model.gravity;
+        let (x, v) = (&state.positions, &state.velocities);
+        let bdf2 = self.params.integrator == Integrator::Bdf2;
+        let (xp, vp) = (&self.previous_positions, &self.previous_velocities);
+        let history = bdf2 && xp.len() == x.len() && vp.len() == x.len();
         self.predicted
             .par_iter_mut()
             .enumerate()
             .for_each(|(i, p)| {
                 let accel = g + model.external_forces[i] / model.masses[i];
-                *p = state.positions[i] + state.velocities[i] * h + accel * (h * h);
+                // implicit Euler: ỹ = x + h v + h² a; BDF2: ỹ = (4x − x₋)/3 + ĥ (4v − v₋)/3
+                // + ĥ² a, which is x + h v + h² a/2 on its first step (Integrator docs)
+                *p = if history {
+                    (x[i] * 4.0 - xp[i]) / 3.0
+                        + (v[i] * 4.0 - vp[i]) * (hat / 3.0)
+                        + accel * (hat * hat)
+                } else if bdf2 {
+                    x[i] + v[i] * h + accel * (0.5 * h * h)
+                } else {
+                    x[i] + v[i] * h + accel * (h * h)
+                };
             });
         for (v, target) in model.kinematic_targets(&self.initial_positions, t1) {
             self.predicted[v] = target;
@@ -851,7 +942,7 @@ impl Solver {
         self.inertia.copy_from_slice(&model.masses);
         attachment::fold(
             &self.attachments,
-            h * h,
+            hat * hat,
             &mut self.inertia,
             &mut self.predicted,
         );
@@ -870,7 +961,7 @@ impl Solver {
     /// the settings (`descent = None`), or Wang & Yang's descent step `Δ = α diag(D)⁻¹ r`
     /// (`Some(α)`: one sweep, no per-vertex step length).
     fn global_update(&mut self, model: &Model, descent: Option<Real>) -> Real {
-        let h2 = self.params.time_step.powi(2);
+        let h2 = self.params.potential_step().powi(2);
         let n = self.iterate.len();
         let sweeps = if descent.is_some() {
             1
@@ -1040,7 +1131,7 @@ impl Solver {
     /// over the free vertices, with the obstacle reactions of the last projection and the
     /// self-contact barrier's push.
     fn measure_force_residual(&mut self, model: &Model, state: &State) -> (Real, Real) {
-        let h2 = self.params.time_step.powi(2);
+        let h2 = self.params.potential_step().powi(2);
         let n = self.iterate.len();
         self.pass_a(model);
         let y = &self.iterate;
@@ -1085,7 +1176,7 @@ impl Solver {
                 model,
                 state,
                 t1,
-                h,
+                (h, h2),
                 &self.iterate,
                 &mut self.final_residual,
             );

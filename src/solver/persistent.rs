@@ -24,6 +24,11 @@ pub struct PersistentState {
     /// `newton-pcg`'s velocities at the start of the last step, which its start guess
     /// extrapolates from (empty before the first step and under other methods).
     pub previous_velocities: Vec<Vec3>,
+    /// `solver.integrator = "bdf2"`: the positions at the start of the last step (empty
+    /// before the first step and under implicit Euler).
+    pub previous_positions: Vec<Vec3>,
+    /// … and that step's correction to its prediction, `y − ỹ` (the next start guess).
+    pub previous_correction: Vec<Vec3>,
     /// Self-contact's broad phase, certified configuration and distance bounds (None when
     /// self-contact is off).
     pub self_contact: Option<SelfContactState>,
@@ -36,12 +41,15 @@ impl Solver {
             descent_step: self.acceleration.alpha,
             chebyshev_rho: self.acceleration.rho,
             previous_velocities: self.previous_velocities.clone(),
+            previous_positions: self.previous_positions.clone(),
+            previous_correction: self.previous_correction.clone(),
             self_contact: self.self_contact.as_ref().map(|c| c.persistent_state()),
         }
     }
 
     /// Forgets what was carried over from earlier steps — self-contact's certified
-    /// configuration and broad phase, `newton-pcg`'s previous velocities, the descent's step
+    /// configuration and broad phase, `newton-pcg`'s previous velocities (and BDF2's previous
+    /// positions), the descent's step
     /// length — as a new solver has it, for a [`State`] that did not come from the last step
     /// (positions set from outside). The t = 0 positions the handles move are kept.
     ///
@@ -49,6 +57,8 @@ impl Solver {
     pub fn forget_history(&mut self, model: &crate::model::Model) {
         self.self_contact = Self::new_self_contact(model, &self.params);
         self.previous_velocities.clear();
+        self.previous_positions.clear();
+        self.previous_correction.clear();
         self.acceleration = Default::default();
     }
 
@@ -61,6 +71,17 @@ impl Solver {
             return Err(format!(
                 "the saved state has previous velocities of {saved} vertices, the model {n}"
             ));
+        }
+        for (what, saved) in [
+            ("previous positions", &state.previous_positions),
+            ("previous corrections", &state.previous_correction),
+        ] {
+            if !saved.is_empty() && saved.len() != n {
+                return Err(format!(
+                    "the saved state has {what} of {} vertices, the model {n}",
+                    saved.len()
+                ));
+            }
         }
         match (self.self_contact.as_mut(), state.self_contact) {
             (Some(contact), Some(saved)) => contact.restore_persistent_state(saved)?,
@@ -75,6 +96,8 @@ impl Solver {
         self.acceleration.alpha = state.descent_step;
         self.acceleration.rho = state.chebyshev_rho;
         self.previous_velocities = state.previous_velocities;
+        self.previous_positions = state.previous_positions;
+        self.previous_correction = state.previous_correction;
         Ok(())
     }
 }

@@ -262,7 +262,7 @@ impl Solver {
     /// iterate already meets the force tolerance or no step decreased `G`.
     pub(crate) fn newton_pcg_iteration(&mut self, model: &Model, state: &State, t1: Real) -> Real {
         let n = self.iterate.len();
-        let h2 = self.params.time_step.powi(2);
+        let h2 = self.params.potential_step().powi(2);
         let mut s = std::mem::take(&mut self.newton);
         s.ensure(n);
         let moved = self.newton_pcg_with(&mut s, model, state, t1, h2);
@@ -686,14 +686,14 @@ fn record_contacts(contacts: &mut [ObstacleContact], obstacle: &[ObstacleTerm]) 
         .for_each(|(c, o)| *c = o.contact);
 }
 
-/// Adds the obstacles' barrier and lagged friction at `y` to the step residuals `r` (`−h²`
+/// Adds the obstacles' barrier and lagged friction at `y` to the step residuals `r` (`−ĥ²`
 /// times their gradient), as the last iteration saw them (its terms where `y` is its iterate).
 pub(super) fn add_obstacle_forces(
     s: &NewtonScratch,
     model: &Model,
     state: &State,
     t1: Real,
-    h: Real,
+    (h, h2): (Real, Real),
     y: &[Vec3],
     r: &mut [Vec3],
 ) {
@@ -709,7 +709,7 @@ pub(super) fn add_obstacle_forces(
             let lag = s.lags.get(j).unwrap_or(&none);
             obstacle_barrier::vertex_term(model, &frames, y[j], j, lag, h).gradient
         };
-        *r -= gradient * (h * h);
+        *r -= gradient * h2;
     });
 }
 
