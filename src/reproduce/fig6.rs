@@ -41,6 +41,22 @@ const FOLD_NOISE: Real = 0.01;
 /// Height of the table top in `cloth-on-table` [m].
 const TABLE_TOP: Real = 0.725;
 
+/// Most frames at the end of a run that the overhang is averaged over (0.5 s): at 2 s the drape
+/// still holds ~1 mJ of kinetic energy, its corners swinging by millimetres, so one
+/// snapshot of the lowest point compares phases of a swing rather than drapes.
+const HANG_FRAMES: usize = 30;
+
+/// The lowest point below the table top now [m].
+fn hang_below_table(sim: &Sim) -> Real {
+    let lowest = sim
+        .state
+        .positions
+        .iter()
+        .map(|p| p.y)
+        .fold(Real::INFINITY, Real::min);
+    TABLE_TOP - lowest
+}
+
 /// One sweep's results.
 struct Sweep {
     label: String,
@@ -69,11 +85,14 @@ pub fn run(ctx: &Context) -> Result<Section> {
         "mean_dihedral_deg",
         "max_dihedral_deg",
         "hang_below_table_m",
+        "hang_below_table_mean_m",
         "lowest_point_m",
         "kinetic_energy_J",
         "seconds",
     ]);
     let mut sweeps = Vec::new();
+    // the overhang averaged over the run's last frames (HANG_FRAMES)
+    let hang_frames = HANG_FRAMES.min(frames.div_ceil(4)).max(1);
     let (mut vertices, mut time, mut thickness) = (0, 0.0, 0.0);
     for length in lengths {
         let mut sweep = Sweep {
@@ -103,16 +122,17 @@ pub fn run(ctx: &Context) -> Result<Section> {
             }
             let mut sim = Sim::load("cloth-on-table", &overrides)?;
             let clock = std::time::Instant::now();
-            sim.run_frames(ctx, frames)?;
+            sim.run_frames(ctx, frames - hang_frames)?;
+            let mut hang_sum = 0.0;
+            for _ in 0..hang_frames {
+                sim.run_frames(ctx, 1)?;
+                hang_sum += hang_below_table(&sim);
+            }
+            let hang_mean = hang_sum / hang_frames as Real;
             let seconds = clock.elapsed().as_secs_f64();
             let (mean, max) = dihedral_angles(&sim.state.positions, &sim.model.triangles);
-            let lowest = sim
-                .state
-                .positions
-                .iter()
-                .map(|p| p.y)
-                .fold(Real::INFINITY, Real::min);
-            let hang = TABLE_TOP - lowest;
+            let hang = hang_below_table(&sim);
+            let lowest = TABLE_TOP - hang;
             let membrane = sim.model.membranes[0];
             table.push(&[
                 membrane.bending_length,
@@ -121,12 +141,13 @@ pub fn run(ctx: &Context) -> Result<Section> {
                 mean.to_degrees(),
                 max.to_degrees(),
                 hang,
+                hang_mean,
                 lowest,
                 sim.state.kinetic_energy(&sim.model),
                 seconds,
             ]);
             sweep.folds.push(mean.to_degrees());
-            sweep.hangs.push(hang);
+            sweep.hangs.push(hang_mean);
             vertices = sim.model.vertex_count();
             time = sim.state.time;
             thickness = membrane.thickness;
@@ -166,7 +187,7 @@ pub fn run(ctx: &Context) -> Result<Section> {
     let mut hang_plot = LinePlot::new(
         "cloth-on-table: overhang against bending stiffness",
         "k_b / s₀",
-        "lowest point below the table top [m]",
+        "lowest point below the table top, mean of the last frames [m]",
     );
     for s in &sweeps {
         fold_plot = fold_plot.with(Series::line(s.label.clone(), points(&s.folds)).with_markers());
@@ -184,7 +205,8 @@ pub fn run(ctx: &Context) -> Result<Section> {
         .into();
     section.setup = format!(
         "`cloth-on-table` at {}×{} ({vertices} vertices, s₀ = 8000 N/m), {frames} frames \
-         (t = {time:.2} s) per value of `membrane.bending`, measured on the last frame; once \
+         (t = {time:.2} s) per value of `membrane.bending`, the folds measured on the last frame and \
+         the overhang averaged over the last {hang_frames} frames; once \
          with the default bending length ℓ_b = {:.0} mm, Table 1's bond length (the paper's \
          Eq. 41 measures bonds in units of the longest rest bond, so its k_b acts over that \
          length; rigidity k_b ℓ_b², the same at every resolution: docs/scenes.md, \"Bending\"), \
@@ -241,7 +263,8 @@ pub fn run(ctx: &Context) -> Result<Section> {
             ),
             monotone(&s.hangs, Trend::Decreasing) && hang_change >= VISIBLE,
             format!(
-                "lowest point below the table top: {} ({:+.0} %)",
+                "lowest point below the table top, mean of the last {hang_frames} frames: {} \
+                 ({:+.0} %)",
                 chain(&s.hangs, |v| format!("{:.1} mm", v * 1e3)),
                 -hang_change * 1e2
             ),
