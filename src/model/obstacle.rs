@@ -158,6 +158,24 @@ fn box_distance(q: Vec3, h: Vec3) -> (Real, Vec3) {
 /// that many counts as touching where it got to (the safe answer).
 pub const MAX_ADVANCEMENT_STEPS: usize = 64;
 
+/// The first `s ∈ [0, 1]` at which a gap affine in s — `g0` at 0, `g1` at 1 — is within
+/// `tolerance` (`Some(None)`: never), or `None` where a gap is not finite. A static path against
+/// a plane has such a gap, where conservative advancement would crawl: a path along the plane
+/// at a small gap takes [`MAX_ADVANCEMENT_STEPS`] advances of `gap/|b − a|`, then counts as a
+/// contact where there is none.
+pub fn affine_first_contact(g0: Real, g1: Real, tolerance: Real) -> Option<Option<Real>> {
+    if !(g0.is_finite() && g1.is_finite()) {
+        return None;
+    }
+    Some(if g0 <= tolerance {
+        Some(0.0)
+    } else if g1 > tolerance {
+        None
+    } else {
+        Some((g0 - tolerance) / (g0 - g1))
+    })
+}
+
 /// How close to the thickened surface conservative advancement stops [m], for clearance `c`:
 /// a tenth of it (and at least 1 µm), so grazing paths end in a few steps.
 #[inline]
@@ -204,9 +222,19 @@ impl Obstacle {
     /// `2π f A`). With `‖∇d‖ ≤ λ` ([`Shape::lipschitz`]) the distance
     /// falls by at most `λ L Δs` over `Δs`, so the step `Δs = (d − clearance) / (λ L)` never skips
     /// the thickened surface. For a compound `d` is the minimum over its parts, so the first
-    /// contact found is the first contact with any part.
+    /// contact found is the first contact with any part. A plane at one time (`t0 = t1`) is
+    /// answered exactly ([`affine_first_contact`]).
     pub fn first_contact(&self, xi: Real, a: Vec3, b: Vec3, t0: Real, t1: Real) -> Option<Real> {
         let m = &self.motion;
+        if t0 == t1 && matches!(self.shape, Shape::Plane { .. }) {
+            let clearance = self.thickness + xi;
+            let gap = |p: Vec3| self.shape.signed_distance(m.inverse_apply(p, t0)).0 - clearance;
+            if let Some(found) =
+                affine_first_contact(gap(a), gap(b), advancement_tolerance(clearance))
+            {
+                return found;
+            }
+        }
         let dt = (t1 - t0).abs();
         let obstacle_travel = m.velocity.length() * dt;
         let spin = m.max_angular_speed();

@@ -14,7 +14,9 @@
 //! Bounds hold with a slack of `1e-9 × (1 + coordinate magnitude)` for rounding.
 
 use super::motion::RigidMotion;
-use super::obstacle::{advancement_tolerance, Obstacle, Shape, MAX_ADVANCEMENT_STEPS};
+use super::obstacle::{
+    advancement_tolerance, affine_first_contact, Obstacle, Shape, MAX_ADVANCEMENT_STEPS,
+};
 use crate::math::{Mat3, Real, Vec3};
 
 /// Parts of a compound whose culling is tracked (later parts are always evaluated).
@@ -353,6 +355,29 @@ impl<'a> ObstacleFrame<'a> {
         self.first_contact_between((xi, tolerance), a, b, (b - a).length(), ends, cull)
     }
 
+    /// A query at one time against a plane, exactly ([`affine_first_contact`]; `None`: not
+    /// such a query). Conservative advancement crawled along the ground: a cloth corner
+    /// sliding on it 1 µm above the barrier's singularity was held to ~50 µm per Newton
+    /// iteration by `newton-pcg`'s step bound, and its step to the cap.
+    fn plane_contact(
+        &self,
+        (xi, tolerance): (Real, Real),
+        a: Vec3,
+        b: Vec3,
+        ((t0, c0), (t1, c1)): ((Real, Vec3), (Real, Vec3)),
+    ) -> Option<Option<Real>> {
+        if t0 != t1 || c0 != c1 || !matches!(self.obstacle.shape, Shape::Plane { .. }) {
+            return None;
+        }
+        let (m, rotation) = (&self.obstacle.motion, self.rotation(t0));
+        let clearance = self.obstacle.thickness + xi;
+        let gap = |p: Vec3| {
+            let q = m.inverse_apply_by(&rotation, p, t0);
+            self.obstacle.shape.signed_distance(q).0 - clearance
+        };
+        affine_first_contact(gap(a), gap(b), tolerance)
+    }
+
     /// The arithmetic of [`Obstacle::first_contact`], with the cached transforms, the box
     /// bound deciding the first advancement step where it can, and culled compound parts.
     fn first_contact_between(
@@ -380,6 +405,9 @@ impl<'a> ObstacleFrame<'a> {
         // the body-frame path stays within `speed` of its start; later static queries of the
         // vertex land within a few clearances of it
         cull.reach = cull.reach.max(2.0 * speed + 4.0 * clearance.abs());
+        if let Some(s) = self.plane_contact((xi, tolerance), a, b, ((t0, c0), (t1, c1))) {
+            return s;
+        }
         let mut s: Real = 0.0;
         for step in 0..MAX_ADVANCEMENT_STEPS {
             let t = t0 + s * (t1 - t0);
@@ -500,6 +528,58 @@ mod tests {
             culled += (cull.mask & 0b1111).count_zeros() - 60;
         }
         assert!(culled > 1000, "{culled} parts culled");
+    }
+
+    /// Against a plane the first contact at the step's end is exact, through the frame and the
+    /// plain obstacle alike: none for a point sliding along it 1 µm outside the clearance
+    /// (conservative advancement stopped after its 64 advances at s ≈ 0.05), the crossing of
+    /// the tolerance for a point moving in.
+    #[test]
+    fn plane_contacts_at_the_end_are_exact() {
+        let o = Obstacle {
+            shape: Shape::Plane {
+                point: Vec3::new(0.0, -0.25, 0.0),
+                normal: Vec3::new(0.0, 2.0, 0.0),
+            },
+            thickness: 0.0,
+            friction: 0.0,
+            motion: RigidMotion::fixed(),
+        };
+        let f = ObstacleFrame::new(&o, 0.1, 0.2);
+        let (xi, tolerance) = (1.35e-3, 1e-8);
+        let mut cull = PartCull::NONE;
+        let a = Vec3::new(0.4, -0.25 + xi + 1e-6, 0.4);
+        let slide = a + Vec3::new(0.0, 1e-9, 1e-3);
+        assert_eq!(
+            f.first_contact_at_end_within(xi, a, slide, tolerance, &mut cull),
+            None
+        );
+        let mut crawl: Real = 0.0;
+        for _ in 0..MAX_ADVANCEMENT_STEPS {
+            crawl += (1e-6 - tolerance) / 1e-3;
+        }
+        assert!(crawl < 0.1, "the advancement would stop at {crawl}");
+        // moving in by 2 µm over the path: the gap of 1 µm reaches the tolerance half-way
+        let down = a + Vec3::new(1e-3, -2e-6, 0.0);
+        let s = f
+            .first_contact_at_end_within(xi, a, down, tolerance, &mut cull)
+            .expect("a contact");
+        assert!((s - (1e-6 - tolerance) / 2e-6).abs() < 1e-9, "{s}");
+        // already within the tolerance
+        let touching = Vec3::new(0.0, -0.25 + xi + 0.5 * tolerance, 0.0);
+        let at =
+            f.first_contact_at_end_within(xi, touching, touching + Vec3::X, tolerance, &mut cull);
+        assert_eq!(at, Some(0.0));
+        // a steep approach: the gap is above the tolerance before the contact, at it there
+        let (a, b) = (Vec3::new(0.4, -0.2, 0.4), Vec3::new(0.45, -0.3, 0.41));
+        let tol = advancement_tolerance(xi);
+        let s = f
+            .first_contact_at_end(xi, a, b, &mut cull)
+            .expect("a contact");
+        let gap = |s: Real| o.distance_at(a + (b - a) * s, 0.2).0 - xi;
+        assert!((gap(s) - tol).abs() < 1e-12, "{}", gap(s));
+        assert!((0..1000).all(|k| gap(s * k as Real / 1000.0) > tol));
+        assert_eq!(o.first_contact(xi, a, b, 0.2, 0.2), Some(s));
     }
 
     /// A fast path from next to the thigh through the small sphere 20 cm away keeps the
