@@ -158,8 +158,9 @@ fn box_distance(q: Vec3, h: Vec3) -> (Real, Vec3) {
 /// that many counts as touching where it got to (the safe answer).
 pub const MAX_ADVANCEMENT_STEPS: usize = 64;
 
-/// The first `s ∈ [0, 1]` at which a gap affine in s — `g0` at 0, `g1` at 1 — is within
-/// `tolerance` (`Some(None)`: never), or `None` where a gap is not finite. A static path against
+/// Where a gap affine in s — `g0` at 0, `g1` at 1 — comes within `tolerance`: 0 where it starts
+/// within, else the first `s ∈ [0, 1]` where it is `tolerance/2`, the middle of the band that
+/// conservative advancement stops in (`Some(None)`: never; `None`: a gap is not finite). A static path against
 /// a plane has such a gap, where conservative advancement would crawl: a path along the plane
 /// at a small gap takes [`MAX_ADVANCEMENT_STEPS`] advances of `gap/|b − a|`, then counts as a
 /// contact where there is none.
@@ -167,13 +168,55 @@ pub fn affine_first_contact(g0: Real, g1: Real, tolerance: Real) -> Option<Optio
     if !(g0.is_finite() && g1.is_finite()) {
         return None;
     }
+    let level = 0.5 * tolerance;
     Some(if g0 <= tolerance {
         Some(0.0)
-    } else if g1 > tolerance {
+    } else if g1 > level {
         None
     } else {
-        Some((g0 - tolerance) / (g0 - g1))
+        Some((g0 - level) / (g0 - g1))
     })
+}
+
+/// Where a point moving linearly from `qa` to `qb` in the body frame of a plane or a sphere
+/// comes within `clearance + tolerance` of it, exactly, as [`affine_first_contact`] answers
+/// (`Some(None)`: never; `None`: another shape, or a position that is not finite): the gap of
+/// a plane is affine in s, a sphere's first reaches `tolerance/2` at a root of
+/// `|w + s u|² = ρ²`. Where the
+/// path runs along the surface at a small gap, conservative advancement crawls (up to
+/// [`MAX_ADVANCEMENT_STEPS`] advances of `gap/|b − a|`, then a contact where there is none).
+pub fn exact_first_contact(
+    shape: &Shape,
+    (qa, qb): (Vec3, Vec3),
+    clearance: Real,
+    tolerance: Real,
+) -> Option<Option<Real>> {
+    match *shape {
+        Shape::Plane { .. } => {
+            let gap = |q: Vec3| shape.signed_distance(q).0 - clearance;
+            affine_first_contact(gap(qa), gap(qb), tolerance)
+        }
+        Shape::Sphere { center, radius } => {
+            let (w, u) = (qa - center, qb - qa);
+            if !(w.is_finite() && u.is_finite()) {
+                return None;
+            }
+            if w.length() - radius - clearance <= tolerance {
+                return Some(Some(0.0));
+            }
+            let rho = radius + clearance + 0.5 * tolerance;
+            let (a, b, c) = (u.dot(u), w.dot(u), w.dot(w) - rho * rho);
+            let disc = b * b - a * c;
+            if b >= 0.0 || disc < 0.0 {
+                // moving away, or passing by
+                return Some(None);
+            }
+            // the entering root, in the form without cancellation
+            let s = c / (-b + disc.sqrt());
+            Some((s <= 1.0).then_some(s))
+        }
+        _ => None,
+    }
 }
 
 /// How close to the thickened surface conservative advancement stops [m], for clearance `c`:
@@ -222,16 +265,15 @@ impl Obstacle {
     /// `2π f A`). With `‖∇d‖ ≤ λ` ([`Shape::lipschitz`]) the distance
     /// falls by at most `λ L Δs` over `Δs`, so the step `Δs = (d − clearance) / (λ L)` never skips
     /// the thickened surface. For a compound `d` is the minimum over its parts, so the first
-    /// contact found is the first contact with any part. A plane at one time (`t0 = t1`) is
-    /// answered exactly ([`affine_first_contact`]).
+    /// contact found is the first contact with any part. A plane or a sphere at one time
+    /// (`t0 = t1`) is answered exactly ([`exact_first_contact`]).
     pub fn first_contact(&self, xi: Real, a: Vec3, b: Vec3, t0: Real, t1: Real) -> Option<Real> {
         let m = &self.motion;
-        if t0 == t1 && matches!(self.shape, Shape::Plane { .. }) {
+        if t0 == t1 {
             let clearance = self.thickness + xi;
-            let gap = |p: Vec3| self.shape.signed_distance(m.inverse_apply(p, t0)).0 - clearance;
-            if let Some(found) =
-                affine_first_contact(gap(a), gap(b), advancement_tolerance(clearance))
-            {
+            let ends = (m.inverse_apply(a, t0), m.inverse_apply(b, t0));
+            let tolerance = advancement_tolerance(clearance);
+            if let Some(found) = exact_first_contact(&self.shape, ends, clearance, tolerance) {
                 return found;
             }
         }

@@ -15,7 +15,7 @@
 
 use super::motion::RigidMotion;
 use super::obstacle::{
-    advancement_tolerance, affine_first_contact, Obstacle, Shape, MAX_ADVANCEMENT_STEPS,
+    advancement_tolerance, exact_first_contact, Obstacle, Shape, MAX_ADVANCEMENT_STEPS,
 };
 use crate::math::{Mat3, Real, Vec3};
 
@@ -355,27 +355,27 @@ impl<'a> ObstacleFrame<'a> {
         self.first_contact_between((xi, tolerance), a, b, (b - a).length(), ends, cull)
     }
 
-    /// A query at one time against a plane, exactly ([`affine_first_contact`]; `None`: not
-    /// such a query). Conservative advancement crawled along the ground: a cloth corner
-    /// sliding on it 1 µm above the barrier's singularity was held to ~50 µm per Newton
+    /// A query at one time against a plane or a sphere, exactly ([`exact_first_contact`];
+    /// `None`: not such a query). Conservative advancement crawled along the ground: a cloth
+    /// corner sliding on it 1 µm above the barrier's singularity was held to ~50 µm per Newton
     /// iteration by `newton-pcg`'s step bound, and its step to the cap.
-    fn plane_contact(
+    fn exact_contact(
         &self,
         (xi, tolerance): (Real, Real),
         a: Vec3,
         b: Vec3,
         ((t0, c0), (t1, c1)): ((Real, Vec3), (Real, Vec3)),
     ) -> Option<Option<Real>> {
-        if t0 != t1 || c0 != c1 || !matches!(self.obstacle.shape, Shape::Plane { .. }) {
+        if t0 != t1 || c0 != c1 || !self.parts.is_empty() {
             return None;
         }
         let (m, rotation) = (&self.obstacle.motion, self.rotation(t0));
+        let ends = (
+            m.inverse_apply_by(&rotation, a, t0),
+            m.inverse_apply_by(&rotation, b, t0),
+        );
         let clearance = self.obstacle.thickness + xi;
-        let gap = |p: Vec3| {
-            let q = m.inverse_apply_by(&rotation, p, t0);
-            self.obstacle.shape.signed_distance(q).0 - clearance
-        };
-        affine_first_contact(gap(a), gap(b), tolerance)
+        exact_first_contact(&self.obstacle.shape, ends, clearance, tolerance)
     }
 
     /// The arithmetic of [`Obstacle::first_contact`], with the cached transforms, the box
@@ -405,7 +405,7 @@ impl<'a> ObstacleFrame<'a> {
         // the body-frame path stays within `speed` of its start; later static queries of the
         // vertex land within a few clearances of it
         cull.reach = cull.reach.max(2.0 * speed + 4.0 * clearance.abs());
-        if let Some(s) = self.plane_contact((xi, tolerance), a, b, ((t0, c0), (t1, c1))) {
+        if let Some(s) = self.exact_contact((xi, tolerance), a, b, ((t0, c0), (t1, c1))) {
             return s;
         }
         let mut s: Real = 0.0;
@@ -533,7 +533,8 @@ mod tests {
     /// Against a plane the first contact at the step's end is exact, through the frame and the
     /// plain obstacle alike: none for a point sliding along it 1 µm outside the clearance
     /// (conservative advancement stopped after its 64 advances at s ≈ 0.05), the crossing of
-    /// the tolerance for a point moving in.
+    /// half the tolerance (the middle of the band the advancement stops in) for a point
+    /// moving in.
     #[test]
     fn plane_contacts_at_the_end_are_exact() {
         let o = Obstacle {
@@ -559,27 +560,66 @@ mod tests {
             crawl += (1e-6 - tolerance) / 1e-3;
         }
         assert!(crawl < 0.1, "the advancement would stop at {crawl}");
-        // moving in by 2 µm over the path: the gap of 1 µm reaches the tolerance half-way
+        // moving in by 2 µm over the path: the gap of 1 µm reaches half the tolerance half-way
         let down = a + Vec3::new(1e-3, -2e-6, 0.0);
         let s = f
             .first_contact_at_end_within(xi, a, down, tolerance, &mut cull)
             .expect("a contact");
-        assert!((s - (1e-6 - tolerance) / 2e-6).abs() < 1e-9, "{s}");
+        assert!((s - (1e-6 - 0.5 * tolerance) / 2e-6).abs() < 1e-9, "{s}");
         // already within the tolerance
         let touching = Vec3::new(0.0, -0.25 + xi + 0.5 * tolerance, 0.0);
         let at =
             f.first_contact_at_end_within(xi, touching, touching + Vec3::X, tolerance, &mut cull);
         assert_eq!(at, Some(0.0));
-        // a steep approach: the gap is above the tolerance before the contact, at it there
+        // a steep approach: the gap is above half the tolerance before the contact, at it there
         let (a, b) = (Vec3::new(0.4, -0.2, 0.4), Vec3::new(0.45, -0.3, 0.41));
         let tol = advancement_tolerance(xi);
         let s = f
             .first_contact_at_end(xi, a, b, &mut cull)
             .expect("a contact");
         let gap = |s: Real| o.distance_at(a + (b - a) * s, 0.2).0 - xi;
-        assert!((gap(s) - tol).abs() < 1e-12, "{}", gap(s));
-        assert!((0..1000).all(|k| gap(s * k as Real / 1000.0) > tol));
+        assert!((gap(s) - 0.5 * tol).abs() < 1e-12, "{}", gap(s));
+        assert!((0..1000).all(|k| gap(s * k as Real / 1000.0) > 0.5 * tol));
         assert_eq!(o.first_contact(xi, a, b, 0.2, 0.2), Some(s));
+    }
+
+    /// The same for a sphere: none along a chord 1 µm outside the clearance, the entering
+    /// root for a path through it, 0 from within.
+    #[test]
+    fn sphere_contacts_at_the_end_are_exact() {
+        let o = Obstacle {
+            shape: Shape::Sphere {
+                center: Vec3::new(0.1, 0.0, -0.2),
+                radius: 0.25,
+            },
+            thickness: 0.0,
+            friction: 0.0,
+            motion: RigidMotion::fixed(),
+        };
+        let f = ObstacleFrame::new(&o, 0.1, 0.2);
+        let xi = 1.35e-3;
+        let tol = advancement_tolerance(xi);
+        let mut cull = PartCull::NONE;
+        let top = Vec3::new(0.1, 0.25 + xi + tol + 1e-6, -0.2);
+        // a tangent chord at the top, 1 µm outside the tolerance: the sphere falls away
+        let chord = (top - Vec3::X * 1e-3, top + Vec3::X * 1e-3);
+        assert_eq!(
+            f.first_contact_at_end(xi, chord.0, chord.1, &mut cull),
+            None
+        );
+        assert_eq!(o.first_contact(xi, chord.0, chord.1, 0.2, 0.2), None);
+        // through the sphere: the gap is above half the tolerance before the contact, at it there
+        let (a, b) = (Vec3::new(0.5, 0.3, -0.1), Vec3::new(0.0, 0.0, -0.2));
+        let s = f
+            .first_contact_at_end(xi, a, b, &mut cull)
+            .expect("a contact");
+        let gap = |s: Real| o.distance_at(a + (b - a) * s, 0.2).0 - xi;
+        assert!((gap(s) - 0.5 * tol).abs() < 1e-12, "{}", gap(s));
+        assert!((0..1000).all(|k| gap(s * k as Real / 1000.0) > 0.5 * tol));
+        assert_eq!(o.first_contact(xi, a, b, 0.2, 0.2), Some(s));
+        // from within the tolerance
+        let inside = Vec3::new(0.1, 0.25 + xi + 0.5 * tol, -0.2);
+        assert_eq!(f.first_contact_at_end(xi, inside, a, &mut cull), Some(0.0));
     }
 
     /// A fast path from next to the thigh through the small sphere 20 cm away keeps the
