@@ -28,6 +28,16 @@ from typing import Any, Callable, Iterable, Mapping, Optional, Sequence, Union
 SUMMARY_CSV = "summary.csv"
 SUMMARY_PARQUET = "summary.parquet"
 
+# the provenance of the run, as every stats.jsonl line records it (taken from the last)
+PROVENANCE_COLUMNS = (
+    "pericloth_version",
+    "git_commit",
+    "solver_method",
+    "solver_integrator",
+    "threads",
+    "backend",
+)
+
 # the columns after the grid's keys, in order
 RESULT_COLUMNS = [
     "frames",
@@ -44,12 +54,7 @@ RESULT_COLUMNS = [
     "steps",
     "steps_at_cap",
     "steps_unsolved",
-    "pericloth_version",
-    "git_commit",
-    "solver_method",
-    "solver_integrator",
-    "threads",
-    "backend",
+    *PROVENANCE_COLUMNS,
 ]
 
 
@@ -133,14 +138,7 @@ def _summarise(stats_lines: list[dict[str, Any]], wall_seconds: float) -> dict[s
         "steps_at_cap": sum(s.get("steps_at_cap", 0) for s in later),
         "steps_unsolved": sum(s.get("steps_unsolved", 0) for s in later),
     }
-    for key in (
-        "pericloth_version",
-        "git_commit",
-        "solver_method",
-        "solver_integrator",
-        "threads",
-        "backend",
-    ):
+    for key in PROVENANCE_COLUMNS:
         row[key] = last.get(key)
     return row
 

@@ -573,7 +573,14 @@ mod tests {
         assert_eq!(at, Some(0.0));
         // a steep approach: the gap is above half the tolerance before the contact, at it there
         let (a, b) = (Vec3::new(0.4, -0.2, 0.4), Vec3::new(0.45, -0.3, 0.41));
-        let tol = advancement_tolerance(xi);
+        assert_first_crossing(&o, xi, a, b);
+    }
+
+    /// The exact contact at the end (t = 0.2) of the path `a`–`b` is where the gap first
+    /// reaches half the tolerance, through the frame and the plain obstacle alike.
+    fn assert_first_crossing(o: &Obstacle, xi: Real, a: Vec3, b: Vec3) {
+        let f = ObstacleFrame::new(o, 0.1, 0.2);
+        let (tol, mut cull) = (advancement_tolerance(xi), PartCull::NONE);
         let s = f
             .first_contact_at_end(xi, a, b, &mut cull)
             .expect("a contact");
@@ -610,13 +617,7 @@ mod tests {
         assert_eq!(o.first_contact(xi, chord.0, chord.1, 0.2, 0.2), None);
         // through the sphere: the gap is above half the tolerance before the contact, at it there
         let (a, b) = (Vec3::new(0.5, 0.3, -0.1), Vec3::new(0.0, 0.0, -0.2));
-        let s = f
-            .first_contact_at_end(xi, a, b, &mut cull)
-            .expect("a contact");
-        let gap = |s: Real| o.distance_at(a + (b - a) * s, 0.2).0 - xi;
-        assert!((gap(s) - 0.5 * tol).abs() < 1e-12, "{}", gap(s));
-        assert!((0..1000).all(|k| gap(s * k as Real / 1000.0) > 0.5 * tol));
-        assert_eq!(o.first_contact(xi, a, b, 0.2, 0.2), Some(s));
+        assert_first_crossing(&o, xi, a, b);
         // from within the tolerance
         let inside = Vec3::new(0.1, 0.25 + xi + 0.5 * tol, -0.2);
         assert_eq!(f.first_contact_at_end(xi, inside, a, &mut cull), Some(0.0));
