@@ -285,8 +285,6 @@ pub struct Solver {
     /// … and that step's `y − ỹ`, which the next step's start guess carries over
     /// ([`Solver::extrapolate_start`]).
     previous_correction: Vec<Vec3>,
-    /// BDF2's velocity update, before it replaces the state's.
-    final_velocities: Vec<Vec3>,
     guess: Vec<Vec3>,
     /// Records the incremental potential after each iteration when set (tests, Fig. 4).
     pub potential_trace: Option<Vec<Real>>,
@@ -340,7 +338,6 @@ impl Solver {
             previous_velocities: Vec::new(),
             previous_positions: Vec::new(),
             previous_correction: Vec::new(),
-            final_velocities: Vec::new(),
             guess: Vec::new(),
             potential_trace: None,
             acceleration: Acceleration::default(),
@@ -478,25 +475,26 @@ impl Solver {
             };
         timings.global += clock.elapsed().as_secs_f64();
         let inv_h = 1.0 / h;
-        let bdf2 = self.params.integrator == Integrator::Bdf2;
-        if bdf2 {
+        if self.params.method == SolverMethod::NewtonPcg {
+            self.previous_velocities.clone_from(&state.velocities);
+        }
+        if self.params.integrator == Integrator::Bdf2 {
             // v' = (3y − 4x + x₋)/(2h), with the first step's x₋ = x − h v + h² a_ext/2
-            let (x, v) = (&state.positions, &state.velocities);
+            let x = &state.positions;
             let history = self.previous_positions.len() == x.len();
-            let previous = &self.previous_positions;
-            let g = model.gravity;
-            self.final_velocities.resize(self.iterate.len(), Vec3::ZERO);
-            self.final_velocities
+            let (previous, g) = (&self.previous_positions, model.gravity);
+            state
+                .velocities
                 .par_iter_mut()
                 .enumerate()
-                .for_each(|(j, out)| {
+                .for_each(|(j, v)| {
                     let before = if history {
                         previous[j]
                     } else {
                         let accel = g + model.external_forces[j] / model.masses[j];
-                        x[j] - v[j] * h + accel * (0.5 * h * h)
+                        x[j] - *v * h + accel * (0.5 * h * h)
                     };
-                    *out = (self.iterate[j] * 3.0 - x[j] * 4.0 + before) * (0.5 * inv_h);
+                    *v = (self.iterate[j] * 3.0 - x[j] * 4.0 + before) * (0.5 * inv_h);
                 });
             self.previous_positions.clone_from(&state.positions);
             self.previous_correction
@@ -505,12 +503,6 @@ impl Solver {
                 .par_iter_mut()
                 .zip(self.iterate.par_iter().zip(self.predicted.par_iter()))
                 .for_each(|(d, (y, p))| *d = *y - *p);
-        }
-        if self.params.method == SolverMethod::NewtonPcg {
-            self.previous_velocities.clone_from(&state.velocities);
-        }
-        if bdf2 {
-            state.velocities.copy_from_slice(&self.final_velocities);
         } else {
             state
                 .velocities
@@ -899,7 +891,6 @@ impl Solver {
             + size_of_val(self.previous_velocities.as_slice())
             + size_of_val(self.previous_positions.as_slice())
             + size_of_val(self.previous_correction.as_slice())
-            + size_of_val(self.final_velocities.as_slice())
             + size_of_val(self.guess.as_slice())
             + size_of_val(self.neighbor_terms.as_slice())
             + size_of_val(self.blocks.as_slice())
