@@ -141,6 +141,27 @@ fn resumed_bdf2_run_matches_an_uninterrupted_one_bit_for_bit() {
 }
 
 #[test]
+fn resumed_cholesky_run_matches_an_uninterrupted_one_bit_for_bit() {
+    // the Cholesky factor is kept across steps and refreshed at each frame's first step, where
+    // the resumed run starts; two layers: self-contact and obstacle contact
+    compare_runs(
+        &[
+            "cloth-over-ball",
+            "--set",
+            "quality=ci",
+            "--set",
+            "layers=2",
+            "--set",
+            "solver.preconditioner=cholesky",
+        ],
+        9,
+        13,
+        "cholesky",
+        true,
+    );
+}
+
+#[test]
 fn resumed_twisting_cylinder_matches_bit_for_bit() {
     // (its ci frames have no self-contact pairs yet; the handles' motion and the step's
     // broad phase still carry over)

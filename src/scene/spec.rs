@@ -125,6 +125,7 @@ impl Scene {
     pub fn solver_params(&self) -> SolverParams {
         SolverParams {
             time_step: 1.0 / (self.output.frame_rate * self.steps_per_frame() as Real),
+            frame_steps: self.steps_per_frame(),
             ..self.solver
         }
     }

@@ -72,6 +72,9 @@ pub enum Preconditioner {
     /// Block Jacobi, and multigrid for the rest of a step once a linear solve of it needs more
     /// than 10 CG iterations (cheap systems never pay for the assembly).
     Auto,
+    /// A sparse Cholesky factor of the assembled system (`solver::cholesky`), factorized where
+    /// multigrid would set up its cycle.
+    Cholesky,
 }
 
 impl Preconditioner {
@@ -81,6 +84,7 @@ impl Preconditioner {
             Preconditioner::BlockJacobi => "block-jacobi",
             Preconditioner::Multigrid => "multigrid",
             Preconditioner::Auto => "auto",
+            Preconditioner::Cholesky => "cholesky",
         }
     }
 }

@@ -25,6 +25,7 @@
 
 pub mod assembly;
 pub mod attachment;
+pub mod cholesky;
 pub mod convergence;
 pub mod fixed_point;
 pub mod hessian;
@@ -90,6 +91,10 @@ pub struct SolverParams {
     pub descent_step: Real,
     /// Where the steps run (`cpu`, `gpu`, `auto`; [`crate::gpu`]); `--backend` overrides it.
     pub backend: crate::gpu::Backend,
+    /// Steps per output frame (set from the scene, not a key; 0: unknown): `newton-pcg`'s
+    /// Cholesky factor, kept across steps, is refreshed at each frame's first step.
+    #[serde(skip)]
+    pub frame_steps: usize,
 }
 
 impl Default for SolverParams {
@@ -110,6 +115,7 @@ impl Default for SolverParams {
             preconditioner: Preconditioner::default(),
             descent_step: 1.0,
             backend: crate::gpu::Backend::Cpu,
+            frame_steps: 0,
         }
     }
 }
@@ -634,7 +640,11 @@ impl Solver {
         }
         let method = self.params.method;
         self.acceleration.newton_initial_gradient = 0.0;
-        self.newton.begin_step();
+        // the Cholesky factor is refreshed at each output frame's first step (where a run
+        // resumes: its checkpoints are written at frames)
+        let index = (state.time / self.params.time_step).round() as usize;
+        let frames = self.params.frame_steps;
+        self.newton.begin_step(frames > 0 && index % frames == 0);
         if method.checks_energy() || method == SolverMethod::PpdAnderson {
             let g0 = self.potential(model);
             let rho = self.params.chebyshev_rho;

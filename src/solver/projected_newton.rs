@@ -31,6 +31,7 @@
 //!   `solver.force_tolerance`; this iteration measures it first and returns without moving.
 
 use super::assembly::Assembly;
+use super::cholesky::SparseCholesky;
 use super::hessian::{product_gather, product_terms, ProductTerms};
 use super::kernels::{self, NeighborTerms, VertexHessian};
 use super::local::ObstacleContact;
@@ -60,6 +61,9 @@ const FORCING: Real = 0.03;
 /// An iteration whose force residual is above this fraction of the last one's assembles the
 /// step's system again (`solver.preconditioner = "multigrid"` or `"auto"`: module docs).
 const STALE: Real = 0.25;
+/// `solver.preconditioner = "cholesky"`: CG iterations beyond which the kept factor is
+/// factorized again at the next set-up.
+const REFACTOR_CG: usize = 4;
 /// Most halvings of the Newton step.
 const MAX_BACKTRACKS: usize = 20;
 /// Armijo's sufficient-decrease constant.
@@ -113,10 +117,16 @@ pub struct NewtonScratch {
     /// product from the iteration that assembles it on) and its hierarchy (built on first use).
     assembly: Option<Assembly>,
     multigrid: Option<Multigrid>,
+    /// `solver.preconditioner = "cholesky"`: the factor of the assembled system (built on
+    /// first use; `None` inside where faer refused the pattern, then multigrid stands in).
+    cholesky: Option<Option<SparseCholesky>>,
+    /// Whether the next set-up factorizes again: the factor is kept across set-ups and steps
+    /// until a CG preconditioned by it runs more than [`REFACTOR_CG`] iterations.
+    factor_due: bool,
     /// Whether `assembly` and `multigrid` hold this step's system (set up in this step): then
     /// CG is preconditioned by the cycle and its product is the assembled matrix (module docs);
     /// else the product is matrix-free.
-    multigrid_active: bool,
+    system_assembled: bool,
     /// The force residual of the step's last iteration.
     last_residual: Option<Real>,
     /// Assemblies of the step's system so far, and the iterations (pass B) since the last.
@@ -171,7 +181,9 @@ impl NewtonScratch {
             contact_block: vec![Sym3::ZERO; n],
             assembly: None,
             multigrid: None,
-            multigrid_active: false,
+            cholesky: None,
+            factor_due: true,
+            system_assembled: false,
             last_residual: None,
             assemblies: 0,
             matrix_age: 0,
@@ -179,10 +191,12 @@ impl NewtonScratch {
         };
     }
 
-    /// A new step: friction to lag, nothing assembled or projected yet.
-    pub fn begin_step(&mut self) {
+    /// A new step: friction to lag, nothing assembled or projected yet; with `refresh`, the
+    /// Cholesky factor kept from earlier steps is factorized afresh at the first set-up.
+    pub fn begin_step(&mut self, refresh: bool) {
+        self.factor_due |= refresh;
         self.projected = false;
-        self.multigrid_active = false;
+        self.system_assembled = false;
         self.last_residual = None;
         self.assemblies = 0;
         self.matrix_age = 0;
@@ -400,8 +414,8 @@ impl Solver {
         // (age 1: the last step started where the matrix was assembled)
         s.matrix_age += 1;
         let stale = s.matrix_age >= 2;
-        if s.multigrid_active && stale && s.last_residual.is_some_and(|l| worst > STALE * l) {
-            self.set_up_multigrid(s, model, h2);
+        if s.system_assembled && stale && s.last_residual.is_some_and(|l| worst > STALE * l) {
+            self.set_up_assembled(s, model, h2);
         }
         s.last_residual = Some(worst);
 
@@ -410,8 +424,12 @@ impl Solver {
         // iteration, or under "auto" where block Jacobi's CG runs long) and kept for the step's
         // later iterations, as their preconditioner and their CG's product (module docs)
         let preconditioner = self.params.preconditioner;
-        if preconditioner == Preconditioner::Multigrid && !s.multigrid_active {
-            self.set_up_multigrid(s, model, h2);
+        if matches!(
+            preconditioner,
+            Preconditioner::Multigrid | Preconditioner::Cholesky
+        ) && !s.system_assembled
+        {
+            self.set_up_assembled(s, model, h2);
         }
         // CG to the forcing term, no tighter than the tolerance needs (near it, a third of the
         // way there), in the force residual's own measure — the largest per-vertex residual
@@ -433,8 +451,8 @@ impl Solver {
             }
             s.projected = true;
             project(&mut s.hessian);
-            if s.multigrid_active {
-                self.set_up_multigrid(s, model, h2);
+            if s.system_assembled {
+                self.set_up_assembled(s, model, h2);
             }
         }
         // (a set-up inside counts as assembly, not twice)
@@ -552,10 +570,10 @@ impl Solver {
         s.p.copy_from_slice(&s.z);
         let mut rz = dot(&s.cg_residual, &s.z);
         for k in 0..MAX_CG {
-            if preconditioner == Preconditioner::Auto && k == AUTO_SWITCH && !s.multigrid_active {
+            if preconditioner == Preconditioner::Auto && k == AUTO_SWITCH && !s.system_assembled {
                 // block Jacobi runs long: multigrid for the rest of the step, CG restarted
                 // from its iterate with the new preconditioner
-                self.set_up_multigrid(s, model, h2);
+                self.set_up_assembled(s, model, h2);
                 apply_preconditioner(s);
                 s.p.copy_from_slice(&s.z);
                 rz = dot(&s.cg_residual, &s.z);
@@ -585,6 +603,9 @@ impl Solver {
                     *r -= *hp * a;
                 });
             if largest_relative(model, &s.cg_residual, h2) <= target {
+                if k + 1 > REFACTOR_CG {
+                    s.factor_due = true;
+                }
                 return true;
             }
             apply_preconditioner(s);
@@ -595,29 +616,49 @@ impl Solver {
                 .zip(s.z.par_iter())
                 .for_each(|(p, z)| *p = *z + *p * beta);
         }
+        s.factor_due = true;
         true
     }
 
-    /// Assembles `M + h² H` at the iterate and sets up the multigrid cycle on it with the
-    /// iterate's diagonal blocks of the obstacles and self-contact (which the product takes
-    /// afresh at every iterate), for the rest of the step.
-    fn set_up_multigrid(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
+    /// Assembles `M + h² H` at the iterate and sets up the preconditioner on it — the multigrid
+    /// cycle, or the sparse Cholesky factor under `"cholesky"` — with the iterate's diagonal
+    /// blocks of the obstacles and self-contact (which the product takes afresh at every
+    /// iterate), for the rest of the step.
+    fn set_up_assembled(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
         let clock = Instant::now();
         let (inertia, y, neighbors) = (&self.inertia, &self.iterate, &self.neighbor_terms);
         let assembly = s.assembly.get_or_insert_with(|| Assembly::new(model));
         assembly.assemble(model, inertia, y, &s.hessian, neighbors, h2);
-        let multigrid = s.multigrid.get_or_insert_with(|| {
-            Multigrid::new(&assembly.matrix, &Graph::of_bonds(model), &model.kinematic)
-        });
         let (obstacle, contact) = (&s.obstacle, &s.contact_block);
-        multigrid.setup(&assembly.matrix, |j| {
+        let extra = |j: usize| {
             if model.kinematic[j] {
                 contact[j]
             } else {
                 contact[j] + obstacle[j].hessian * h2
             }
+        };
+        let cholesky = (self.params.preconditioner == Preconditioner::Cholesky)
+            .then(|| {
+                s.cholesky
+                    .get_or_insert_with(|| SparseCholesky::new(&assembly.matrix))
+                    .as_mut()
+            })
+            .flatten();
+        // a factorization that meets a non-positive pivot leaves the step to the blocks
+        let due = s.factor_due;
+        let factored = cholesky.map(|c| {
+            if due || !c.valid {
+                c.factorize(&assembly.matrix, extra);
+            }
         });
-        s.multigrid_active = true;
+        s.factor_due = false;
+        if factored.is_none() {
+            let multigrid = s.multigrid.get_or_insert_with(|| {
+                Multigrid::new(&assembly.matrix, &Graph::of_bonds(model), &model.kinematic)
+            });
+            multigrid.setup(&assembly.matrix, extra);
+        }
+        s.system_assembled = true;
         s.assemblies += 1;
         s.matrix_age = 0;
         s.phases.assembly += clock.elapsed().as_secs_f64();
@@ -627,7 +668,7 @@ impl Solver {
     /// assembled, `H` is the elastic Hessian where it was assembled (module docs), the
     /// obstacle blocks are the iterate's.
     fn apply_newton_system(&self, s: &mut NewtonScratch, model: &Model, h2: Real) {
-        if let Some(assembly) = s.assembly.as_ref().filter(|_| s.multigrid_active) {
+        if let Some(assembly) = s.assembly.as_ref().filter(|_| s.system_assembled) {
             let (obstacle, p) = (&s.obstacle, &s.p);
             s.hp.par_iter_mut()
                 .enumerate()
@@ -729,11 +770,18 @@ fn largest_relative(model: &Model, r: &[Vec3], h2: Real) -> Real {
         .reduce(|| 0.0, max_or_nan)
 }
 
-/// `z = B r`: one multigrid cycle, or `D⁻¹ r`.
+/// `z = B r`: the Cholesky solve, one multigrid cycle, or `D⁻¹ r`.
 fn apply_preconditioner(s: &mut NewtonScratch) {
     let clock = Instant::now();
-    let multigrid = s.multigrid.as_mut().filter(|_| s.multigrid_active);
-    if let (Some(multigrid), Some(assembly)) = (multigrid, s.assembly.as_ref()) {
+    let active = s.system_assembled;
+    let cholesky = s.cholesky.as_mut().and_then(Option::as_mut);
+    if let Some(cholesky) = cholesky.filter(|c| active && c.valid) {
+        cholesky.solve(&s.cg_residual, &mut s.z);
+    } else if let (Some(multigrid), Some(assembly), false) = (
+        s.multigrid.as_mut().filter(|_| active),
+        s.assembly.as_ref(),
+        s.cholesky.is_some(),
+    ) {
         multigrid.apply(&assembly.matrix, &s.cg_residual, &mut s.z);
     } else {
         let (r, dinv) = (&s.cg_residual, &s.preconditioner);
@@ -813,6 +861,45 @@ mod tests {
         );
         assert!(solver.newton.assemblies >= 3, "{report:?}");
         assert!(report.iterations <= 12, "{report:?}");
+    }
+
+    /// Under `"cholesky"` a cloth landing on the ball (obstacle barrier, friction) solves every
+    /// step, with the factor kept across steps and CG near its one iteration per Newton
+    /// iteration (1.03 per Newton iteration at ci, the measuring one counted); the same steps
+    /// under multigrid take more (1.69).
+    #[test]
+    fn the_cholesky_factor_solves_the_newton_systems_in_few_cg_iterations() {
+        let run = |preconditioner: &str| {
+            let set = format!("solver.preconditioner={preconditioner}");
+            let (model, mut state, params) = newton_scene(
+                "cloth-over-ball",
+                &[&set, "membrane.transform.translate=[0.0, 0.255, 0.0]"],
+            );
+            let tolerance = params.force_tolerance;
+            let mut solver = Solver::new(&model, params, &state);
+            let (mut newton, mut cg) = (0, 0);
+            for _ in 0..80 {
+                let report = solver.step(&model, &mut state).unwrap();
+                assert!(report.force_residual <= tolerance, "{report:?}");
+                (newton, cg) = (newton + report.iterations, cg + report.linear_iterations);
+            }
+            let factored = solver.newton.cholesky.as_ref().and_then(Option::as_ref);
+            (
+                cg as Real / newton as Real,
+                factored.is_some_and(|c| c.valid),
+            )
+        };
+        let (cholesky, factored) = run("cholesky");
+        let (multigrid, _) = run("multigrid");
+        assert!(factored, "no factor ({cholesky} CG per Newton)");
+        assert!(
+            cholesky <= 2.0,
+            "{cholesky} CG iterations per Newton iteration"
+        );
+        assert!(
+            cholesky < multigrid,
+            "{cholesky} against multigrid's {multigrid}"
+        );
     }
 
     /// The step's reported force residual, taken from its last pass B where the iterate ended

@@ -1,0 +1,248 @@
+//! `solver.preconditioner = "cholesky"`: a sparse Cholesky factor `L Lᵀ` of `newton-pcg`'s
+//! assembled system `A = M + ĥ² H` ([`super::assembly`]) plus the iterate's diagonal obstacle
+//! and self-contact blocks, as CG's preconditioner `B = (L Lᵀ)⁻¹`.
+//!
+//! The pattern is the assembly's, fixed per model: its symbolic analysis (an approximate
+//! minimum degree ordering and the supernodal structure, faer) is done once, and each set-up
+//! of the step's system (where multigrid would set up its hierarchy) is one numeric
+//! factorization into the same buffers. CG's product is that same assembled matrix with the
+//! iterate's obstacle blocks and self-contact terms, so where these did not change since the
+//! set-up the preconditioned system is the identity and CG stops after one iteration; else it
+//! corrects for what changed. The factorization and the solves run on one thread
+//! (`Par::Seq`), so the result has the same bits on any thread count.
+
+use super::assembly::BlockCsr;
+use crate::math::{Real, Sym3, Vec3};
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
+use faer::linalg::cholesky::llt::factor::{LltParams, LltRegularization};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
+};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par, Side, Spec};
+
+/// The factor's scalar.
+type Scalar = f32;
+
+/// One thread: the same bits on any thread count (two threads factorized 8.0 → 9.0 ms
+/// and solved no faster on drop2500's 7,500 unknowns).
+fn par() -> Par {
+    Par::Seq
+}
+
+/// The factor of one assembled pattern (module docs).
+pub struct SparseCholesky {
+    /// The scalar upper triangle of `A` in compressed columns (`3 × rows` columns).
+    col_ptr: Vec<usize>,
+    row_idx: Vec<usize>,
+    values: Vec<Scalar>,
+    /// For each scalar value: its block entry in the `BlockCsr` and the position within the
+    /// block's column-major array.
+    source: Vec<(u32, u8)>,
+    /// Each block row's diagonal scalar values (upper triangle, column-major: `(0,0)`,
+    /// `(0,1)`, `(1,1)`, `(0,2)`, `(1,2)`, `(2,2)`).
+    diagonal: Vec<[u32; 6]>,
+    symbolic: SymbolicCholesky<usize>,
+    factor: Vec<Scalar>,
+    /// Whether `factor` holds a factorization (false after one met a non-positive pivot).
+    pub valid: bool,
+    scratch: MemBuffer,
+    rhs: Vec<Scalar>,
+}
+
+impl SparseCholesky {
+    /// The symbolic analysis of `matrix`'s pattern; `None` if faer refuses it (out of memory).
+    pub fn new(matrix: &BlockCsr) -> Option<SparseCholesky> {
+        let rows = matrix.rows();
+        let n = 3 * rows;
+        let (mut col_ptr, mut row_idx, mut source) = (vec![0], Vec::new(), Vec::new());
+        let mut diagonal = vec![[0u32; 6]; rows];
+        // column 3c + d of the upper triangle: block row c's entries (r, c) with r ≤ c, by
+        // symmetry A[3r + e, 3c + d] = A_cr[d, e], the column-major element 3e + d
+        for (c, slots) in diagonal.iter_mut().enumerate() {
+            for d in 0..3 {
+                for k in matrix.offsets[c]..matrix.offsets[c + 1] {
+                    let r = matrix.columns[k] as usize;
+                    if r > c {
+                        break;
+                    }
+                    let last = if r == c { d } else { 2 };
+                    for e in 0..=last {
+                        if r == c {
+                            slots[d * (d + 1) / 2 + e] = row_idx.len() as u32;
+                        }
+                        row_idx.push(3 * r + e);
+                        source.push((k as u32, (3 * e + d) as u8));
+                    }
+                }
+                col_ptr.push(row_idx.len());
+            }
+        }
+        let pattern = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+        let symbolic = factorize_symbolic_cholesky(
+            pattern,
+            Side::Upper,
+            SymmetricOrdering::Amd,
+            Default::default(),
+        )
+        .ok()?;
+        let params = Spec::<LltParams, Scalar>::default();
+        let scratch = MemBuffer::try_new(StackReq::any_of(&[
+            symbolic.factorize_numeric_llt_scratch::<Scalar>(par(), params),
+            symbolic.solve_in_place_scratch::<Scalar>(1, par()),
+        ]))
+        .ok()?;
+        Some(SparseCholesky {
+            values: vec![0.0; row_idx.len()],
+            factor: vec![0.0; symbolic.len_val()],
+            col_ptr,
+            row_idx,
+            source,
+            diagonal,
+            symbolic,
+            valid: false,
+            scratch,
+            rhs: vec![0.0; n],
+        })
+    }
+
+    /// Number of nonzeros of the factor.
+    pub fn factor_len(&self) -> usize {
+        self.factor.len()
+    }
+
+    /// Factorizes `matrix + diag(extra)` (`extra(j)`: block row j's diagonal addition); false
+    /// (and [`Self::valid`] false) where a pivot is not positive.
+    pub fn factorize(&mut self, matrix: &BlockCsr, extra: impl Fn(usize) -> Sym3) -> bool {
+        for (v, &(k, e)) in self.values.iter_mut().zip(&self.source) {
+            *v = matrix.values[k as usize].as_ref()[e as usize] as Scalar;
+        }
+        for (j, slots) in self.diagonal.iter().enumerate() {
+            let x = extra(j);
+            let add = [x.xx, x.xy, x.yy, x.xz, x.yz, x.zz];
+            for (&s, a) in slots.iter().zip(add) {
+                self.values[s as usize] += a as Scalar;
+            }
+        }
+        let n = self.rhs.len();
+        let a = SparseColMatRef::new(
+            SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx),
+            &self.values,
+        );
+        self.valid = self
+            .symbolic
+            .factorize_numeric_llt(
+                &mut self.factor,
+                a,
+                Side::Upper,
+                LltRegularization::default(),
+                par(),
+                MemStack::new(&mut self.scratch),
+                Default::default(),
+            )
+            .is_ok();
+        self.valid
+    }
+
+    /// `z = (L Lᵀ)⁻¹ r`.
+    pub fn solve(&mut self, r: &[Vec3], z: &mut [Vec3]) {
+        for (x, r) in self.rhs.chunks_exact_mut(3).zip(r) {
+            for (x, r) in x.iter_mut().zip(r.to_array()) {
+                *x = r as Scalar;
+            }
+        }
+        let n = self.rhs.len();
+        LltRef::new(&self.symbolic, &self.factor).solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(&mut self.rhs, n, 1),
+            par(),
+            MemStack::new(&mut self.scratch),
+        );
+        for (z, x) in z.iter_mut().zip(self.rhs.chunks_exact(3)) {
+            *z = Vec3::new(x[0] as Real, x[1] as Real, x[2] as Real);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::math::Mat3;
+
+    /// A random SPD block matrix on a path of `rows` block rows (tridiagonal blocks).
+    fn path_matrix(rows: usize) -> BlockCsr {
+        let pattern: Vec<Vec<u32>> = (0..rows)
+            .map(|r| {
+                (r.saturating_sub(1)..(r + 2).min(rows))
+                    .map(|c| c as u32)
+                    .collect()
+            })
+            .collect();
+        let mut m = BlockCsr::from_rows(&pattern);
+        let mut seed = 7u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            ((seed >> 11) as Real / (1u64 << 53) as Real) - 0.5
+        };
+        // off-diagonal blocks B (r, r+1) and Bᵀ (r+1, r); diagonal 8 I + a symmetric part
+        for r in 0..rows {
+            for k in m.offsets[r]..m.offsets[r + 1] {
+                let c = m.columns[k] as usize;
+                if c > r {
+                    let b = Mat3::from_cols_array(&std::array::from_fn(|_| next()));
+                    m.values[k] = b;
+                    let back = m.offsets[c]
+                        + m.row_columns(c)
+                            .iter()
+                            .position(|&x| x as usize == r)
+                            .unwrap();
+                    m.values[back] = b.transpose();
+                }
+            }
+            let s = Mat3::from_cols_array(&std::array::from_fn(|_| next()));
+            m.values[m.diagonal[r]] = Mat3::IDENTITY * 8.0 + s + s.transpose();
+        }
+        m
+    }
+
+    #[test]
+    fn the_factor_solves_the_block_system_with_its_extra_diagonal() {
+        let m = path_matrix(40);
+        let mut chol = SparseCholesky::new(&m).unwrap();
+        let extra = |j: usize| Sym3 {
+            xx: 1.0 + j as Real * 0.1,
+            yy: 2.0,
+            zz: 3.0,
+            xy: 0.3,
+            xz: -0.2,
+            yz: 0.1,
+        };
+        assert!(chol.factorize(&m, extra));
+        let x: Vec<Vec3> = (0..40)
+            .map(|i| Vec3::new(i as Real, 1.0 - i as Real * 0.5, (i as Real).sin()))
+            .collect();
+        let mut b = vec![Vec3::ZERO; 40];
+        m.multiply(&x, &mut b);
+        for (j, b) in b.iter_mut().enumerate() {
+            *b += extra(j).to_mat3() * x[j];
+        }
+        let mut solved = vec![Vec3::ZERO; 40];
+        chol.solve(&b, &mut solved);
+        // a single-precision factor: the solve to ~1e-6 of the solution's size
+        let size = x.iter().map(|x| x.length()).fold(0.0, Real::max);
+        for (s, x) in solved.iter().zip(&x) {
+            assert!((*s - *x).length() < 1e-5 * size, "{s} vs {x}");
+        }
+    }
+
+    #[test]
+    fn an_indefinite_matrix_is_refused() {
+        let mut m = path_matrix(10);
+        m.values[m.diagonal[4]] = -Mat3::IDENTITY;
+        let mut chol = SparseCholesky::new(&m).unwrap();
+        assert!(!chol.factorize(&m, |_| Sym3::ZERO));
+        assert!(!chol.valid);
+    }
+}
