@@ -262,6 +262,8 @@ pub struct SceneBench {
     pub force_residual_max: Real,
     /// Fraction of steps whose result is above `solver.force_tolerance`.
     pub steps_unsolved: Real,
+    /// Halvings per step (`solver.split_unsolved`), mean over the steps.
+    pub steps_split: Real,
 }
 
 /// Runs the built scene `loaded` for `frames` output frames (no output written; the model is
@@ -291,6 +293,7 @@ pub fn bench_scene(
     let (mut iterations, mut pairs_sum, mut pairs_max, mut clamped) = (0, 0, 0, 0);
     let mut candidates = 0;
     let (mut at_cap, mut unsolved, mut worst) = (0usize, 0usize, 0.0 as Real);
+    let mut splits = 0;
     let started = Instant::now();
     // frame by frame, as `run` steps (the GPU reads back once per frame)
     for frame in 0..frames.max(1) {
@@ -308,6 +311,7 @@ pub fn bench_scene(
             candidates += report.candidate_pairs;
             clamped += report.clamped_vertices;
             at_cap += report.at_cap as usize;
+            splits += report.splits;
             unsolved += (report.force_residual > params.force_tolerance) as usize;
             worst = worst.max(report.force_residual);
         }
@@ -348,6 +352,7 @@ pub fn bench_scene(
         steps_at_cap: at_cap as Real / steps as Real,
         force_residual_max: worst,
         steps_unsolved: unsolved as Real / steps as Real,
+        steps_split: splits as Real / steps as Real,
     })
 }
 

@@ -54,6 +54,7 @@ RESULT_COLUMNS = [
     "steps",
     "steps_at_cap",
     "steps_unsolved",
+    "steps_split",
     *PROVENANCE_COLUMNS,
 ]
 
@@ -137,6 +138,7 @@ def _summarise(stats_lines: list[dict[str, Any]], wall_seconds: float) -> dict[s
         "steps": sum(s["steps"] for s in later),
         "steps_at_cap": sum(s.get("steps_at_cap", 0) for s in later),
         "steps_unsolved": sum(s.get("steps_unsolved", 0) for s in later),
+        "steps_split": sum(s.get("steps_split", 0) for s in later),
     }
     for key in PROVENANCE_COLUMNS:
         row[key] = last.get(key)

@@ -414,12 +414,13 @@ pub fn run_scene_with_warnings(
 }
 
 /// The keys every line of `stats.jsonl` has beyond [`FrameStats`]'s fixed fields.
-pub const STEP_STATS_KEYS: [&str; 15] = [
+pub const STEP_STATS_KEYS: [&str; 16] = [
     "linear_iterations",
     "force_residual",
     "force_residual_mean",
     "steps_at_cap",
     "steps_unsolved",
+    "steps_split",
     "obstacle_contacts",
     "contact_pairs",
     "candidate_pairs",
@@ -468,6 +469,8 @@ pub struct StepTotals {
     pub steps_at_cap: usize,
     /// Steps whose result is above `solver.force_tolerance`.
     pub steps_unsolved: usize,
+    /// Halvings of the frame's steps, summed (`solver.split_unsolved`).
+    pub steps_split: usize,
     /// Steps added.
     pub steps: usize,
     /// Obstacle contacts at the end of the frame's last step.
@@ -496,6 +499,7 @@ impl StepTotals {
         self.force_residual_mean += report.mean_force_residual;
         self.steps_at_cap += report.at_cap as usize;
         self.steps_unsolved += (report.force_residual > force_tolerance) as usize;
+        self.steps_split += report.splits;
         self.steps += 1;
         self.obstacle_contacts = report.obstacle_contacts;
         self.contact_pairs = self.contact_pairs.max(report.contact_pairs);
@@ -515,6 +519,7 @@ impl StepTotals {
             Value::from(self.force_residual_mean / self.steps.max(1) as Real),
             Value::from(self.steps_at_cap),
             Value::from(self.steps_unsolved),
+            Value::from(self.steps_split),
             Value::from(self.obstacle_contacts),
             Value::from(self.contact_pairs),
             Value::from(self.candidate_pairs),

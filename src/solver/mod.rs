@@ -87,6 +87,10 @@ pub struct SolverParams {
     pub anderson_window: usize,
     /// `newton-pcg`: the preconditioner of its CG.
     pub preconditioner: Preconditioner,
+    /// `newton-pcg`: a step that ends above the force tolerance is taken again from its start
+    /// as two steps of h/2, each split again where it ends unsolved, at most this many times
+    /// deep (0: off; [`Solver::step`]).
+    pub split_unsolved: usize,
     /// Descent: the initial step length α of Wang & Yang's method.
     pub descent_step: Real,
     /// Where the steps run (`cpu`, `gpu`, `auto`; [`crate::gpu`]); `--backend` overrides it.
@@ -113,6 +117,7 @@ impl Default for SolverParams {
             chebyshev_delay: 10,
             anderson_window: 5,
             preconditioner: Preconditioner::default(),
+            split_unsolved: 3,
             descent_step: 1.0,
             backend: crate::gpu::Backend::Cpu,
             frame_steps: 0,
@@ -194,8 +199,11 @@ pub struct StepReport {
     pub force_residual: Real,
     /// Its mean over the free vertices.
     pub mean_force_residual: Real,
-    /// The iterations stopped at `max_iterations` without meeting a tolerance.
+    /// The iterations stopped at `max_iterations` without meeting a tolerance (in this step's
+    /// first try or in one of its halves).
     pub at_cap: bool,
+    /// Halvings of the step (`solver.split_unsolved`): 0 where its first try was solved.
+    pub splits: usize,
     /// Vertices in contact with an obstacle at the end of the step.
     pub obstacle_contacts: usize,
     /// Self-contact pairs (vertex–triangle + edge–edge) active in the last local step.
@@ -263,6 +271,10 @@ struct WangYangScratch {
 pub struct Solver {
     /// Settings.
     pub params: SolverParams,
+    /// How deep inside split steps the current step is ([`Solver::step`]; 0: a whole step).
+    split_depth: usize,
+    /// The start of each level's try (state, persistent state), kept to reuse the buffers.
+    split_saves: Vec<(State, PersistentState)>,
     /// Positions at t = 0, to which handle motions are applied.
     initial_positions: Vec<Vec3>,
     predicted: Vec<Vec3>,
@@ -348,6 +360,8 @@ impl Solver {
             potential_trace: None,
             acceleration: Acceleration::default(),
             newton: Default::default(),
+            split_depth: 0,
+            split_saves: Vec::new(),
             linear_iterations: 0,
             iteration_force_residual: Real::INFINITY,
             final_residual: Vec::new(),
@@ -390,8 +404,99 @@ impl Solver {
         &self.attachments
     }
 
-    /// Advances `state` by one time step.
+    /// Advances `state` by one time step. Under `newton-pcg`, a step that ends above the force
+    /// tolerance is taken again from its start (the state and [`PersistentState`] restored)
+    /// as two steps of h/2, each split again where it ends unsolved, down to
+    /// h/2^`solver.split_unsolved`: implicit Euler (or BDF2, restarted from its first-step
+    /// formula) at a smaller step, whose equations a Newton iteration that stalled at h can
+    /// meet. The self-contact barrier keeps the whole step's pair weights (stiffer for the
+    /// halves, never softer), and the history the next whole step reads (the start guess's
+    /// previous velocities, BDF2's `x₋`) is the split step's start, one h back.
     pub fn step(&mut self, model: &Model, state: &mut State) -> Result<StepReport> {
+        let levels = match self.params.method {
+            SolverMethod::NewtonPcg => self.params.split_unsolved,
+            _ => 0,
+        };
+        self.step_splitting(model, state, levels)
+    }
+
+    /// [`Solver::step`] with at most `levels` halvings.
+    fn step_splitting(
+        &mut self,
+        model: &Model,
+        state: &mut State,
+        levels: usize,
+    ) -> Result<StepReport> {
+        if levels == 0 {
+            return self.take_step(model, state);
+        }
+        // the start, saved into this level's buffers
+        let depth = self.split_depth;
+        if self.split_saves.len() <= depth {
+            self.split_saves
+                .push((state.clone(), self.persistent_state()));
+        } else {
+            self.split_saves[depth].0.clone_from(state);
+            let mut persistent = std::mem::take(&mut self.split_saves[depth].1);
+            self.save_persistent_state(&mut persistent);
+            self.split_saves[depth].1 = persistent;
+        }
+        let whole = self.take_step(model, state)?;
+        if whole.force_residual <= self.params.force_tolerance {
+            return Ok(whole);
+        }
+        let (start, persistent) = self.split_saves[depth].clone();
+        *state = start;
+        self.restore_persistent_state(persistent)
+            .map_err(|e| Error::Diverged(format!("restoring a split step's start: {e}")))?;
+        let h = self.params.time_step;
+        let (t0, x0, v0) = (
+            state.time,
+            state.positions.clone(),
+            state.velocities.clone(),
+        );
+        // BDF2's halves start from its first-step formula (its history is one h back)
+        self.previous_positions.clear();
+        self.params.time_step = 0.5 * h;
+        self.split_depth += 1;
+        let first = self.step_splitting(model, state, levels - 1);
+        let second = match first {
+            Ok(_) => self.step_splitting(model, state, levels - 1),
+            Err(_) => Ok(StepReport::default()),
+        };
+        self.split_depth -= 1;
+        self.params.time_step = h;
+        let (first, second) = (first?, second?);
+        let mut timings = whole.timings;
+        timings += first.timings;
+        timings += second.timings;
+        state.time = t0 + h;
+        if !self.previous_velocities.is_empty() {
+            self.previous_velocities = v0;
+        }
+        if self.params.integrator == Integrator::Bdf2 {
+            self.previous_positions = x0;
+        }
+        Ok(StepReport {
+            iterations: whole.iterations + first.iterations + second.iterations,
+            linear_iterations: whole.linear_iterations
+                + first.linear_iterations
+                + second.linear_iterations,
+            force_residual: first.force_residual.max(second.force_residual),
+            mean_force_residual: 0.5 * (first.mean_force_residual + second.mean_force_residual),
+            at_cap: whole.at_cap || first.at_cap || second.at_cap,
+            splits: 1 + first.splits + second.splits,
+            contact_pairs: first.contact_pairs.max(second.contact_pairs),
+            candidate_pairs: first.candidate_pairs.max(second.candidate_pairs),
+            clamped_vertices: first.clamped_vertices + second.clamped_vertices,
+            strain_limited: first.strain_limited + second.strain_limited,
+            timings,
+            ..second
+        })
+    }
+
+    /// One step of the solver's h (no split).
+    fn take_step(&mut self, model: &Model, state: &mut State) -> Result<StepReport> {
         let h = self.params.time_step;
         let t1 = state.time + h;
         let clock = Instant::now();
@@ -644,7 +749,8 @@ impl Solver {
         // resumes: its checkpoints are written at frames)
         let index = (state.time / self.params.time_step).round() as usize;
         let frames = self.params.frame_steps;
-        self.newton.begin_step(frames > 0 && index % frames == 0);
+        self.newton
+            .begin_step(self.split_depth == 0 && frames > 0 && index % frames == 0);
         if method.checks_energy() || method == SolverMethod::PpdAnderson {
             let g0 = self.potential(model);
             let rho = self.params.chebyshev_rho;

@@ -47,6 +47,22 @@ impl Solver {
         }
     }
 
+    /// [`Self::persistent_state`] into `out`, reusing its buffers (a split step's save,
+    /// before every try).
+    pub fn save_persistent_state(&self, out: &mut PersistentState) {
+        out.descent_step = self.acceleration.alpha;
+        out.chebyshev_rho = self.acceleration.rho;
+        out.previous_velocities
+            .clone_from(&self.previous_velocities);
+        out.previous_positions.clone_from(&self.previous_positions);
+        out.previous_correction
+            .clone_from(&self.previous_correction);
+        match (self.self_contact.as_ref(), out.self_contact.as_mut()) {
+            (Some(contact), Some(saved)) => contact.save_persistent_state(saved),
+            (contact, _) => out.self_contact = contact.map(|c| c.persistent_state()),
+        }
+    }
+
     /// Forgets what was carried over from earlier steps — self-contact's certified
     /// configuration and broad phase, `newton-pcg`'s previous velocities (and BDF2's previous
     /// positions), the descent's step
@@ -99,5 +115,30 @@ impl Solver {
         self.previous_positions = state.previous_positions;
         self.previous_correction = state.previous_correction;
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The buffer-reusing save is the persistent state, on a fresh buffer and on one
+    /// holding an earlier step's (two layers on the ball: self-contact pairs).
+    #[test]
+    fn the_saved_state_is_the_persistent_state() {
+        let sets = ["quality=ci".to_string(), "layers=2".to_string()];
+        let loaded = crate::scene::load("cloth-over-ball", &sets).unwrap();
+        let built = loaded.build().unwrap();
+        let (model, mut state) = (built.model, built.state);
+        let mut solver = Solver::new(&model, loaded.scene.solver_params(), &state);
+        let mut saved = PersistentState::default();
+        for step in 0..60 {
+            solver.step(&model, &mut state).unwrap();
+            if step % 20 == 0 || step == 59 {
+                solver.save_persistent_state(&mut saved);
+                assert_eq!(saved, solver.persistent_state(), "step {step}");
+            }
+        }
+        assert!(saved.self_contact.is_some_and(|c| !c.pairs.is_empty()));
     }
 }

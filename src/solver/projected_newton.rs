@@ -841,6 +841,24 @@ mod tests {
         );
     }
 
+    /// The squashed cloth's long step (`time_step = 1` s, one step per 1/30 s frame) with a
+    /// cap of 30 Newton iterations ends unsolved as one step; split
+    /// (`solver.split_unsolved`), its halves are solved, and the solver keeps its h.
+    #[test]
+    fn an_unsolved_step_is_solved_in_halves() {
+        let sets = ["solver.time_step=1.0", "solver.max_iterations=30"];
+        let (unsplit, whole) =
+            squashed_cloth_step(0.5, &[&sets[..], &["solver.split_unsolved=0"]].concat());
+        assert!(whole.at_cap && whole.splits == 0, "{whole:?}");
+        let (solver, split) =
+            squashed_cloth_step(0.5, &[&sets[..], &["solver.split_unsolved=4"]].concat());
+        let tolerance = solver.params.force_tolerance;
+        assert!(whole.force_residual > tolerance, "{whole:?}");
+        assert!(split.force_residual <= tolerance, "{split:?}");
+        assert!(split.splits >= 1 && split.at_cap, "{split:?}");
+        assert_eq!(solver.params.time_step, unsplit.params.time_step);
+    }
+
     /// A cloth squashed to 0.8 of its size springs back within one 1/60 s step, far from where
     /// the multigrid's system was assembled: where the lagged matrix slows the iteration it is
     /// assembled again, and the step is solved in 9 Newton iterations (with the first

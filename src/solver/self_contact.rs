@@ -327,6 +327,20 @@ impl SelfContact {
         }
     }
 
+    /// [`Self::persistent_state`] into `out`, reusing its buffers.
+    pub fn save_persistent_state(&self, out: &mut SelfContactState) {
+        out.boxes.clone_from(&self.boxes);
+        out.query_mean.clone_from(&self.query_mean);
+        out.frame_budget = self.frame_budget;
+        out.pairs.clone_from(&self.pairs);
+        out.safe.clone_from(&self.safe);
+        out.clearance.clone_from(&self.clearance);
+        out.drift_at_clearance.clone_from(&self.drift_at_clearance);
+        out.drift.clone_from(&self.drift);
+        out.global_slack = self.global_slack;
+        out.drift_since_slack = self.drift_since_slack;
+    }
+
     /// Continues from a saved [`SelfContactState`] of the same model; refuses (keeping the
     /// current state) one whose sizes or vertex indices do not fit it.
     pub fn restore_persistent_state(&mut self, s: SelfContactState) -> Result<(), String> {

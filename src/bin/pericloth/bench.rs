@@ -84,7 +84,7 @@ fn print_header(r: &SceneBench) {
     println!("backend: {}", r.backend);
     println!("ms per simulated frame (1/60 s):");
     println!(
-        "{:>7} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8} {:>11} {:>9} {:>10} {:>8} {:>7} {:>9} {:>10} {:>9} {:>8} {:>8} {:>8}",
+        "{:>7} {:>9} {:>8} {:>9} {:>8} {:>8} {:>8} {:>9} {:>8} {:>11} {:>9} {:>10} {:>8} {:>7} {:>9} {:>10} {:>9} {:>8} {:>8} {:>8} {:>7}",
         "threads",
         "total",
         "global",
@@ -104,13 +104,14 @@ fn print_header(r: &SceneBench) {
         "assembly",
         "cg",
         "precond",
-        "pass A"
+        "pass A",
+        "split"
     );
 }
 
 fn print_row(r: &SceneBench) {
     println!(
-        "{:>7} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>9.2} {:>8.1} {:>11.1} {:>9} {:>10.0} {:>8} {:>6.1}% {:>8.1}% {:>10.2e} {:>9.1} {:>8.1} {:>8.1} {:>8.1}",
+        "{:>7} {:>9.1} {:>8.1} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>9.2} {:>8.1} {:>11.1} {:>9} {:>10.0} {:>8} {:>6.1}% {:>8.1}% {:>10.2e} {:>9.1} {:>8.1} {:>8.1} {:>8.1} {:>6.1}%",
         r.threads,
         r.ms_per_frame,
         r.global_ms,
@@ -130,6 +131,7 @@ fn print_row(r: &SceneBench) {
         r.assembly_ms,
         r.linear_solve_ms,
         r.preconditioner_ms,
-        r.elastic_ms
+        r.elastic_ms,
+        r.steps_split * 100.0
     );
 }
