@@ -103,22 +103,25 @@ fn compare_runs(scene: &[&str], stop: usize, total: usize, name: &str, contact: 
     }
 }
 
+/// Two layers over the ball at ci, with `extra` settings (self-contact from frame 8, obstacle
+/// contact), stopped at frame 9 of 13 and resumed.
+fn compare_two_layer_runs(extra: &[&str], name: &str) {
+    let mut scene = vec![
+        "cloth-over-ball",
+        "--set",
+        "quality=ci",
+        "--set",
+        "layers=2",
+    ];
+    for set in extra {
+        scene.extend(["--set", set]);
+    }
+    compare_runs(&scene, 9, 13, name, true);
+}
+
 #[test]
 fn resumed_contact_run_matches_an_uninterrupted_one_bit_for_bit() {
-    // two layers over the ball: self-contact from frame 8, obstacle contact
-    compare_runs(
-        &[
-            "cloth-over-ball",
-            "--set",
-            "quality=ci",
-            "--set",
-            "layers=2",
-        ],
-        9,
-        13,
-        "layers",
-        true,
-    );
+    compare_two_layer_runs(&[], "layers");
 }
 
 #[test]
@@ -143,22 +146,8 @@ fn resumed_bdf2_run_matches_an_uninterrupted_one_bit_for_bit() {
 #[test]
 fn resumed_cholesky_run_matches_an_uninterrupted_one_bit_for_bit() {
     // the Cholesky factor is kept across steps and refreshed at each frame's first step, where
-    // the resumed run starts; two layers: self-contact and obstacle contact
-    compare_runs(
-        &[
-            "cloth-over-ball",
-            "--set",
-            "quality=ci",
-            "--set",
-            "layers=2",
-            "--set",
-            "solver.preconditioner=cholesky",
-        ],
-        9,
-        13,
-        "cholesky",
-        true,
-    );
+    // the resumed run starts
+    compare_two_layer_runs(&["solver.preconditioner=cholesky"], "cholesky");
 }
 
 #[test]

@@ -26,9 +26,7 @@ type Scalar = f32;
 
 /// One thread: the same bits on any thread count (two threads factorized 8.0 → 9.0 ms
 /// and solved no faster on drop2500's 7,500 unknowns).
-fn par() -> Par {
-    Par::Seq
-}
+const PAR: Par = Par::Seq;
 
 /// The factor of one assembled pattern (module docs).
 pub struct SparseCholesky {
@@ -88,8 +86,8 @@ impl SparseCholesky {
         .ok()?;
         let params = Spec::<LltParams, Scalar>::default();
         let scratch = MemBuffer::try_new(StackReq::any_of(&[
-            symbolic.factorize_numeric_llt_scratch::<Scalar>(par(), params),
-            symbolic.solve_in_place_scratch::<Scalar>(1, par()),
+            symbolic.factorize_numeric_llt_scratch::<Scalar>(PAR, params),
+            symbolic.solve_in_place_scratch::<Scalar>(1, PAR),
         ]))
         .ok()?;
         Some(SparseCholesky {
@@ -104,11 +102,6 @@ impl SparseCholesky {
             scratch,
             rhs: vec![0.0; n],
         })
-    }
-
-    /// Number of nonzeros of the factor.
-    pub fn factor_len(&self) -> usize {
-        self.factor.len()
     }
 
     /// Factorizes `matrix + diag(extra)` (`extra(j)`: block row j's diagonal addition); false
@@ -136,7 +129,7 @@ impl SparseCholesky {
                 a,
                 Side::Upper,
                 LltRegularization::default(),
-                par(),
+                PAR,
                 MemStack::new(&mut self.scratch),
                 Default::default(),
             )
@@ -155,7 +148,7 @@ impl SparseCholesky {
         LltRef::new(&self.symbolic, &self.factor).solve_in_place_with_conj(
             Conj::No,
             MatMut::from_column_major_slice_mut(&mut self.rhs, n, 1),
-            par(),
+            PAR,
             MemStack::new(&mut self.scratch),
         );
         for (z, x) in z.iter_mut().zip(self.rhs.chunks_exact(3)) {

@@ -445,37 +445,35 @@ impl Solver {
         if whole.force_residual <= self.params.force_tolerance {
             return Ok(whole);
         }
-        let (start, persistent) = self.split_saves[depth].clone();
-        *state = start;
+        state.clone_from(&self.split_saves[depth].0);
+        let persistent = self.split_saves[depth].1.clone();
         self.restore_persistent_state(persistent)
             .map_err(|e| Error::Diverged(format!("restoring a split step's start: {e}")))?;
         let h = self.params.time_step;
-        let (t0, x0, v0) = (
-            state.time,
-            state.positions.clone(),
-            state.velocities.clone(),
-        );
         // BDF2's halves start from its first-step formula (its history is one h back)
         self.previous_positions.clear();
         self.params.time_step = 0.5 * h;
         self.split_depth += 1;
-        let first = self.step_splitting(model, state, levels - 1);
-        let second = match first {
-            Ok(_) => self.step_splitting(model, state, levels - 1),
-            Err(_) => Ok(StepReport::default()),
-        };
+        let halves = self
+            .step_splitting(model, state, levels - 1)
+            .and_then(|first| {
+                let second = self.step_splitting(model, state, levels - 1)?;
+                Ok((first, second))
+            });
         self.split_depth -= 1;
         self.params.time_step = h;
-        let (first, second) = (first?, second?);
+        let (first, second) = halves?;
         let mut timings = whole.timings;
         timings += first.timings;
         timings += second.timings;
-        state.time = t0 + h;
+        // (the inner levels save into their own buffers: this level's start is intact)
+        let start = &self.split_saves[depth].0;
+        state.time = start.time + h;
         if !self.previous_velocities.is_empty() {
-            self.previous_velocities = v0;
+            self.previous_velocities.clone_from(&start.velocities);
         }
         if self.params.integrator == Integrator::Bdf2 {
-            self.previous_positions = x0;
+            self.previous_positions.clone_from(&start.positions);
         }
         Ok(StepReport {
             iterations: whole.iterations + first.iterations + second.iterations,

@@ -37,14 +37,9 @@ pub struct PersistentState {
 impl Solver {
     /// The state the next step needs beyond the [`State`](crate::model::State) (module docs).
     pub fn persistent_state(&self) -> PersistentState {
-        PersistentState {
-            descent_step: self.acceleration.alpha,
-            chebyshev_rho: self.acceleration.rho,
-            previous_velocities: self.previous_velocities.clone(),
-            previous_positions: self.previous_positions.clone(),
-            previous_correction: self.previous_correction.clone(),
-            self_contact: self.self_contact.as_ref().map(|c| c.persistent_state()),
-        }
+        let mut state = PersistentState::default();
+        self.save_persistent_state(&mut state);
+        state
     }
 
     /// [`Self::persistent_state`] into `out`, reusing its buffers (a split step's save,

@@ -120,6 +120,8 @@ pub struct NewtonScratch {
     /// `solver.preconditioner = "cholesky"`: the factor of the assembled system (built on
     /// first use; `None` inside where faer refused the pattern, then multigrid stands in).
     cholesky: Option<Option<SparseCholesky>>,
+    /// What preconditions CG once the step's system is assembled (`set_up_assembled`).
+    assembled_by: AssembledPreconditioner,
     /// Whether the next set-up factorizes again: the factor is kept across set-ups and steps
     /// until a CG preconditioned by it runs more than [`REFACTOR_CG`] iterations.
     factor_due: bool,
@@ -134,6 +136,16 @@ pub struct NewtonScratch {
     matrix_age: usize,
     /// This step's time in the Newton phases (`StepTimings`' parts of the global step).
     pub(super) phases: NewtonPhases,
+}
+
+/// The preconditioner of an assembled system: what `set_up_assembled` set up on it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+enum AssembledPreconditioner {
+    /// The 3×3 blocks (a factorization that met a non-positive pivot).
+    #[default]
+    Blocks,
+    Multigrid,
+    Cholesky,
 }
 
 /// Seconds of one step in `newton-pcg`'s phases (module docs; `super::StepTimings`).
@@ -182,6 +194,7 @@ impl NewtonScratch {
             assembly: None,
             multigrid: None,
             cholesky: None,
+            assembled_by: AssembledPreconditioner::default(),
             factor_due: true,
             system_assembled: false,
             last_residual: None,
@@ -644,20 +657,26 @@ impl Solver {
                     .as_mut()
             })
             .flatten();
-        // a factorization that meets a non-positive pivot leaves the step to the blocks
-        let due = s.factor_due;
-        let factored = cholesky.map(|c| {
-            if due || !c.valid {
-                c.factorize(&assembly.matrix, extra);
+        s.assembled_by = match cholesky {
+            // a factorization that meets a non-positive pivot leaves the step to the blocks
+            Some(c) => {
+                if s.factor_due || !c.valid {
+                    c.factorize(&assembly.matrix, extra);
+                }
+                match c.valid {
+                    true => AssembledPreconditioner::Cholesky,
+                    false => AssembledPreconditioner::Blocks,
+                }
             }
-        });
+            None => {
+                let multigrid = s.multigrid.get_or_insert_with(|| {
+                    Multigrid::new(&assembly.matrix, &Graph::of_bonds(model), &model.kinematic)
+                });
+                multigrid.setup(&assembly.matrix, extra);
+                AssembledPreconditioner::Multigrid
+            }
+        };
         s.factor_due = false;
-        if factored.is_none() {
-            let multigrid = s.multigrid.get_or_insert_with(|| {
-                Multigrid::new(&assembly.matrix, &Graph::of_bonds(model), &model.kinematic)
-            });
-            multigrid.setup(&assembly.matrix, extra);
-        }
         s.system_assembled = true;
         s.assemblies += 1;
         s.matrix_age = 0;
@@ -773,15 +792,16 @@ fn largest_relative(model: &Model, r: &[Vec3], h2: Real) -> Real {
 /// `z = B r`: the Cholesky solve, one multigrid cycle, or `D⁻¹ r`.
 fn apply_preconditioner(s: &mut NewtonScratch) {
     let clock = Instant::now();
-    let active = s.system_assembled;
+    let by = match s.system_assembled {
+        true => s.assembled_by,
+        false => AssembledPreconditioner::Blocks,
+    };
     let cholesky = s.cholesky.as_mut().and_then(Option::as_mut);
-    if let Some(cholesky) = cholesky.filter(|c| active && c.valid) {
+    if let (AssembledPreconditioner::Cholesky, Some(cholesky)) = (by, cholesky) {
         cholesky.solve(&s.cg_residual, &mut s.z);
-    } else if let (Some(multigrid), Some(assembly), false) = (
-        s.multigrid.as_mut().filter(|_| active),
-        s.assembly.as_ref(),
-        s.cholesky.is_some(),
-    ) {
+    } else if let (AssembledPreconditioner::Multigrid, Some(multigrid), Some(assembly)) =
+        (by, s.multigrid.as_mut(), s.assembly.as_ref())
+    {
         multigrid.apply(&assembly.matrix, &s.cg_residual, &mut s.z);
     } else {
         let (r, dinv) = (&s.cg_residual, &s.preconditioner);

@@ -313,18 +313,9 @@ impl SelfContact {
 
     /// The state the next step starts from ([`SelfContactState`]).
     pub fn persistent_state(&self) -> SelfContactState {
-        SelfContactState {
-            boxes: self.boxes.clone(),
-            query_mean: self.query_mean.clone(),
-            frame_budget: self.frame_budget,
-            pairs: self.pairs.clone(),
-            safe: self.safe.clone(),
-            clearance: self.clearance.clone(),
-            drift_at_clearance: self.drift_at_clearance.clone(),
-            drift: self.drift.clone(),
-            global_slack: self.global_slack,
-            drift_since_slack: self.drift_since_slack,
-        }
+        let mut state = SelfContactState::default();
+        self.save_persistent_state(&mut state);
+        state
     }
 
     /// [`Self::persistent_state`] into `out`, reusing its buffers.
