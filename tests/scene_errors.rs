@@ -189,3 +189,39 @@ fn the_cli_prints_the_warning_on_stderr_and_fails_on_error() {
     );
     let _ = std::fs::remove_dir_all(path.parent().unwrap());
 }
+
+/// `[air]` values that make no sense are named; an unknown key in it too.
+#[test]
+fn bad_air_is_named() {
+    let e = err("cloth-over-ball", &["quality=ci", "air.drag=-0.1"]);
+    assert!(e.contains("air.drag") && e.contains("-0.1"), "{e}");
+    let e = err("cloth-over-ball", &["quality=ci", "air.wind=[1, 0, nan]"]);
+    assert!(e.contains("air.wind"), "{e}");
+    let e = err("cloth-over-ball", &["quality=ci", "air.drgg=1"]);
+    assert!(e.contains("drgg"), "{e}");
+}
+
+/// A time step written to 8 digits of a whole divisor of the frame is that divisor: 1/120 s
+/// at 60 fps is 2 steps, whether written 0.0083333333 or to every digit (a longer one is
+/// shortened to it); one shorter by more than a millionth is not.
+#[test]
+fn a_time_step_written_to_eight_digits_is_the_divisor_meant() {
+    let steps = |h: &str| {
+        let sets = [
+            format!("solver.time_step={h}"),
+            "output.frame_rate=60".to_string(),
+        ];
+        let loaded = scene::load("hanging-cloth", &sets).expect("scene");
+        (
+            loaded.scene.steps_per_frame(),
+            loaded.scene.solver_params().time_step,
+        )
+    };
+    for h in ["0.0083333333", "0.008333333333333333", "0.00833334"] {
+        let (n, h1) = steps(h);
+        assert_eq!(n, 2, "time_step {h}");
+        assert!((h1 - 1.0 / 120.0).abs() < 1e-15, "time_step {h}: {h1}");
+    }
+    assert_eq!(steps("0.0083333").0, 3);
+    assert_eq!(steps("0.001").0, 17);
+}

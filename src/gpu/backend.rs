@@ -73,6 +73,9 @@ pub fn supported(model: &Model, params: &SolverParams) -> Result<(), String> {
     if params.contact.enabled {
         missing.push("self-contact (solver.contact.enabled = true)".into());
     }
+    if model.air.is_active() {
+        missing.push("air drag (air.drag)".into());
+    }
     if model.membranes.iter().any(|m| m.strain_limit.is_set()) {
         missing.push("a strain limit (membrane.strain_limit)".into());
     }

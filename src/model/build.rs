@@ -1,6 +1,6 @@
 //! [`ModelBuilder`]: membranes, handles, loads and obstacles in; a validated [`Model`] out.
 
-use super::{weights, Handle, MembraneConstants, Model, Obstacle, RigidMotion, NO_VERTEX};
+use super::{weights, Air, Handle, MembraneConstants, Model, Obstacle, RigidMotion, NO_VERTEX};
 use crate::error::{Error, Result};
 use crate::material::{Material, StrainLimit, StretchClamp};
 use crate::math::{outer, Mat3, Real, Vec3};
@@ -76,6 +76,7 @@ pub struct ModelBuilder {
     loads: Vec<(Vec<u32>, Vec3)>,
     gravity: Vec3,
     obstacles: Vec<Obstacle>,
+    air: Air,
 }
 
 impl ModelBuilder {
@@ -90,6 +91,12 @@ impl ModelBuilder {
     /// Sets the gravitational acceleration.
     pub fn gravity(&mut self, g: Vec3) -> &mut Self {
         self.gravity = g;
+        self
+    }
+
+    /// Sets the air the membranes move through (drag and wind).
+    pub fn air(&mut self, air: Air) -> &mut Self {
+        self.air = air;
         self
     }
 
@@ -371,6 +378,7 @@ impl ModelBuilder {
             external_forces,
             gravity: self.gravity,
             obstacles: self.obstacles,
+            air: self.air,
         })
     }
 }

@@ -166,6 +166,41 @@ pub struct Model {
     pub gravity: Vec3,
     /// Rigid obstacles.
     pub obstacles: Vec<Obstacle>,
+    /// The air the membranes move through (no drag by default).
+    pub air: Air,
+}
+
+/// Air around the membranes: a linear drag `f_i = −c A_i (v_i − w)` on every free vertex,
+/// with `c` the drag coefficient per area and `A_i` the vertex's area (its volume `V_i`),
+/// against the wind `w` (solver::air_drag).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Air {
+    /// Drag coefficient per membrane area `c` [kg/(m² s)]; 0 is a vacuum.
+    pub drag: Real,
+    /// The air's velocity `w` [m/s].
+    pub wind: Vec3,
+}
+
+impl Air {
+    /// Checks the values serde cannot; the message names the key under `air`.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(self.drag.is_finite() && self.drag >= 0.0) {
+            return Err(format!(
+                "air.drag must be a finite number ≥ 0 [kg/(m² s)], got {}",
+                self.drag
+            ));
+        }
+        if !self.wind.is_finite() {
+            return Err(format!("air.wind must be finite [m/s], got {}", self.wind));
+        }
+        Ok(())
+    }
+
+    /// Whether the air acts on the membranes at all.
+    pub fn is_active(&self) -> bool {
+        self.drag > 0.0
+    }
 }
 
 impl Model {

@@ -300,6 +300,7 @@ impl LoadedScene {
         resources::check(scene, &self.base_dir, &self.label())?;
         let mut builder = ModelBuilder::new();
         builder.gravity(Vec3::new(0.0, -9.8 * scene.gravity_scale, 0.0));
+        builder.air(scene.air);
         let mut velocities = Vec::new();
         let mut membranes = Vec::new();
         let mut triangle_count = 0;

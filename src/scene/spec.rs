@@ -5,7 +5,7 @@ use crate::io::MeshFormat;
 use crate::material::{Material, StrainLimit, StretchClamp};
 use crate::math::{Mat3, Real, Vec3};
 use crate::mesh::{generators, TriMesh};
-use crate::model::{sdf, MembraneParams, Obstacle, RigidMotion, Shape, SignedDistanceGrid};
+use crate::model::{sdf, Air, MembraneParams, Obstacle, RigidMotion, Shape, SignedDistanceGrid};
 use crate::solver::{SolverMethod, SolverParams};
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -44,6 +44,9 @@ pub struct Scene {
     /// Rigid obstacles.
     #[serde(default, rename = "obstacle")]
     pub obstacles: Vec<ObstacleSpec>,
+    /// The air: linear drag and wind (`[air]`; none by default).
+    #[serde(default)]
+    pub air: Air,
     /// Camera for previews.
     #[serde(default)]
     pub camera: Option<Camera>,
@@ -63,6 +66,7 @@ impl Scene {
         if !self.gravity_scale.is_finite() {
             return Err("gravity_scale must be a number".into());
         }
+        self.air.validate()?;
         if !(self.output.frame_rate.is_finite() && self.output.frame_rate > 0.0) {
             return Err(format!(
                 "output.frame_rate must be > 0, got {}",
@@ -114,9 +118,10 @@ impl Scene {
     }
 
     /// Time steps per output frame: the fewest steps of at most `solver.time_step` that fill a
-    /// frame exactly.
+    /// frame exactly, where a `time_step` within a millionth of a whole divisor of the frame
+    /// counts as that divisor (`0.0083333333` at 60 fps is 2 steps of 1/120 s, not 3 of 1/180).
     pub fn steps_per_frame(&self) -> usize {
-        ((1.0 / (self.output.frame_rate * self.solver.time_step)) * (1.0 - 1e-9))
+        ((1.0 / (self.output.frame_rate * self.solver.time_step)) * (1.0 - 1e-6))
             .ceil()
             .max(1.0) as usize
     }

@@ -23,6 +23,7 @@
 //! updates, ½ for the alternating (checkerboard) mode that makes plain Jacobi overshoot (Fig. 4),
 //! and costs one more 1-ring gather, no global reduction.
 
+pub mod air_drag;
 pub mod assembly;
 pub mod attachment;
 pub mod cholesky;
@@ -600,8 +601,7 @@ impl Solver {
                     let before = if history {
                         previous[j]
                     } else {
-                        let accel = g + model.external_forces[j] / model.masses[j];
-                        x[j] - *v * h + accel * (0.5 * h * h)
+                        first_step_history(model, g, x[j], *v, j, h)
                     };
                     *v = (self.iterate[j] * 3.0 - x[j] * 4.0 + before) * (0.5 * inv_h);
                 });
@@ -1054,6 +1054,22 @@ impl Solver {
             &mut self.inertia,
             &mut self.predicted,
         );
+        // the air's drag at the end velocity v' = (y − x̂)/ĥ, x̂ of the velocity update below
+        air_drag::fold(
+            model,
+            hat,
+            |i| {
+                if history {
+                    (x[i] * 4.0 - xp[i]) / 3.0
+                } else if bdf2 {
+                    (x[i] * 4.0 - first_step_history(model, g, x[i], v[i], i, h)) / 3.0
+                } else {
+                    x[i]
+                }
+            },
+            &mut self.inertia,
+            &mut self.predicted,
+        );
     }
 
     /// One global iteration (passes A, B, sweeps, step length); returns `max |α Δ|`.
@@ -1410,6 +1426,13 @@ impl Solver {
             rest.x, rest.y, rest.z, self.iterate[bad], terms[bad].max_stretch
         ))
     }
+}
+
+/// BDF2's `x₋` for its first step, which has no last step: the start of a motion under the
+/// external forces one h back, `x − h v + h² a_ext/2`.
+fn first_step_history(model: &Model, g: Vec3, x: Vec3, v: Vec3, j: usize, h: Real) -> Vec3 {
+    let accel = g + model.external_forces[j] / model.masses[j];
+    x - v * h + accel * (0.5 * h * h)
 }
 
 /// The self-contact local step on `y`, then, when its descent moved a vertex, the static
