@@ -1,28 +1,16 @@
 //! Air drag (`[air]`, `model::Air`): a linear drag against the wind, folded into the step's
 //! inertia, solved by every method as part of the step's equations.
 
-use pericloth::material::{Material, Stretching};
+mod common;
+
 use pericloth::math::{Real, Vec3};
-use pericloth::mesh::generators;
-use pericloth::model::{Air, MembraneParams, Model, ModelBuilder, State};
+use pericloth::model::{Air, Model, State};
 use pericloth::solver::{Integrator, Solver, SolverMethod, SolverParams};
 
-const DENSITY: Real = 0.2;
+use common::free_cloth;
 
-/// A free 7 × 7 cloth (no handle, no obstacle) in the given air and gravity.
-fn free_cloth(air: Air, gravity: Vec3) -> Model {
-    let mesh = generators::rectangle_grid(0.5, 0.5, 7, 7);
-    let mut b = ModelBuilder::new();
-    b.gravity(gravity).air(air);
-    let params = MembraneParams {
-        material: Material::Stretching(Stretching { s0: 500.0, n: 3 }),
-        thickness: 0.002,
-        density: DENSITY,
-        ..Default::default()
-    };
-    b.add_membrane(&mesh, &params).expect("grid");
-    b.build().expect("grid")
-}
+/// The areal density of `common::free_cloth` [kg/m²].
+const DENSITY: Real = 0.2;
 
 fn params(method: SolverMethod, integrator: Integrator, time_step: Real) -> SolverParams {
     SolverParams {

@@ -2,26 +2,16 @@
 //! and BDF2. A free fall is integrated exactly by BDF2 and lags by `g t h / 2` under implicit
 //! Euler; on an elastic motion BDF2's error falls with h² and implicit Euler's with h.
 
+mod common;
+
 use pericloth::bench::hanging_cloth_model;
-use pericloth::material::{Material, Stretching};
 use pericloth::math::{Real, Vec3};
-use pericloth::mesh::generators;
-use pericloth::model::{MembraneParams, Model, ModelBuilder, State};
+use pericloth::model::{Air, Model, State};
 use pericloth::solver::{Integrator, Solver, SolverMethod, SolverParams};
 
-/// A free 7 × 7 cloth (no handle, no obstacle) under gravity.
+/// A free 7 × 7 cloth (no handle, no obstacle) under gravity, in a vacuum.
 fn free_cloth() -> Model {
-    let mesh = generators::rectangle_grid(0.5, 0.5, 7, 7);
-    let mut b = ModelBuilder::new();
-    b.gravity(Vec3::new(0.0, -9.81, 0.0));
-    let params = MembraneParams {
-        material: Material::Stretching(Stretching { s0: 500.0, n: 3 }),
-        thickness: 0.002,
-        density: 0.2,
-        ..Default::default()
-    };
-    b.add_membrane(&mesh, &params).expect("grid");
-    b.build().expect("grid")
+    common::free_cloth(Air::default(), Vec3::new(0.0, -9.81, 0.0))
 }
 
 fn params(integrator: Integrator, time_step: Real, force_tolerance: Real) -> SolverParams {

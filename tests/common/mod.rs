@@ -4,7 +4,7 @@
 use pericloth::material::{Material, NeoHookean, StVenantKirchhoff, Stretching};
 use pericloth::math::{Real, Vec3};
 use pericloth::mesh::{generators, TriMesh};
-use pericloth::model::{MembraneParams, Model, ModelBuilder};
+use pericloth::model::{Air, MembraneParams, Model, ModelBuilder};
 
 /// Every stretching law with representative membrane moduli [N/m].
 pub fn all_materials() -> Vec<Material> {
@@ -46,6 +46,22 @@ pub fn model_of(mesh: &TriMesh, material: Material, kb: Real) -> Model {
     };
     b.add_membrane(mesh, &params).expect("membrane");
     b.build().expect("model")
+}
+
+/// A free 7 × 7 cloth of 0.5 m (no handle, no obstacle; s₀ = 500 N/m, 0.2 kg/m²) in `air`
+/// under `gravity`.
+pub fn free_cloth(air: Air, gravity: Vec3) -> Model {
+    let mesh = generators::rectangle_grid(0.5, 0.5, 7, 7);
+    let mut b = ModelBuilder::new();
+    b.gravity(gravity).air(air);
+    let params = MembraneParams {
+        material: Material::Stretching(Stretching { s0: 500.0, n: 3 }),
+        thickness: 0.002,
+        density: 0.2,
+        ..Default::default()
+    };
+    b.add_membrane(&mesh, &params).expect("grid");
+    b.build().expect("grid")
 }
 
 /// A deterministic pseudo-random number in [-1, 1).
