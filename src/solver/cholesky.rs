@@ -5,10 +5,11 @@
 //! The pattern is the assembly's, fixed per model: its symbolic analysis (an approximate
 //! minimum degree ordering and the supernodal structure, faer) is done once, and each set-up
 //! of the step's system (where multigrid would set up its hierarchy) is one numeric
-//! factorization into the same buffers. CG's product is that same assembled matrix with the
-//! iterate's obstacle blocks and self-contact terms, so where these did not change since the
-//! set-up the preconditioned system is the identity and CG stops after one iteration; else it
-//! corrects for what changed. The factorization and the solves run on one thread
+//! factorization into the same buffers. In the step that sets it up, CG's product is that same
+//! assembled matrix with the iterate's obstacle blocks and self-contact terms, so where these
+//! did not change since the set-up the preconditioned system is the identity and CG stops
+//! after one iteration; else it corrects for what changed. A later step that holds the factor
+//! assembles nothing: its product is the matrix-free one ([`super::projected_newton`]). The factorization and the solves run on one thread
 //! (`Par::Seq`), so the result has the same bits on any thread count.
 
 use super::assembly::BlockCsr;

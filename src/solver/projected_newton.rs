@@ -14,7 +14,12 @@
 //!   cloth-over-ball's Newton iterations per step stayed 3.34 → 3.36 (lagging it across steps
 //!   instead raised them to 4.1). Where an iteration cuts the residual by less than 4×
 //!   ([`STALE`]), the lagged matrix has gone stale (an impact, a fold) and the system is
-//!   assembled again at that iterate. Forcing term (Eisenstat–Walker):
+//!   assembled again at that iterate. Under `"cholesky"` the factor is kept across steps
+//!   (until a CG runs more than [`REFACTOR_CG`] iterations, and refreshed at each output
+//!   frame's first step), so a step whose factor is not due assembles nothing: its CG is
+//!   preconditioned by the held factor and its product is the matrix-free one, the iterate's
+//!   exact Hessian (the default skirt: 357–425 → 262–267 ms per frame; cloth-over-ball 5.00
+//!   → 4.67 Newton iterations per step, 162 → 104 assemblies in 120 steps). Forcing term (Eisenstat–Walker):
 //!   `‖r − (M + h² H) p‖ ≤ min(½, √(‖r‖/‖r₀‖)) ‖r‖` with `r₀` the step's first residual.
 //! - Obstacles: in the potential, as the log barrier of [`super::obstacle_barrier`] (energy,
 //!   gradient and a PSD 3×3 Hessian block per vertex, the block also in the preconditioner);
@@ -129,6 +134,10 @@ pub struct NewtonScratch {
     /// CG is preconditioned by the cycle and its product is the assembled matrix (module docs);
     /// else the product is matrix-free.
     system_assembled: bool,
+    /// `"cholesky"`: whether this step's CG is preconditioned by the factor kept from an
+    /// earlier step, with the matrix-free product (the step's system not assembled: module
+    /// docs).
+    factor_held: bool,
     /// The force residual of the step's last iteration.
     last_residual: Option<Real>,
     /// Assemblies of the step's system so far, and the iterations (pass B) since the last.
@@ -197,6 +206,7 @@ impl NewtonScratch {
             assembled_by: AssembledPreconditioner::default(),
             factor_due: true,
             system_assembled: false,
+            factor_held: false,
             last_residual: None,
             assemblies: 0,
             matrix_age: 0,
@@ -210,6 +220,7 @@ impl NewtonScratch {
         self.factor_due |= refresh;
         self.projected = false;
         self.system_assembled = false;
+        self.factor_held = false;
         self.last_residual = None;
         self.assemblies = 0;
         self.matrix_age = 0;
@@ -217,6 +228,16 @@ impl NewtonScratch {
         self.lag_pending = true;
         self.terms_at.clear();
         self.residual_at_terms = None;
+    }
+
+    /// Whether a Cholesky factor is held from an earlier set-up.
+    fn factor_valid(&self) -> bool {
+        self.assembled_by == AssembledPreconditioner::Cholesky
+            && self
+                .cholesky
+                .as_ref()
+                .and_then(Option::as_ref)
+                .is_some_and(|c| c.valid)
     }
 
     /// Pass B's force residual (largest, mean) if the last pass B ran at `y`.
@@ -435,14 +456,20 @@ impl Solver {
         // PCG on (M + h² H) x = r
         // multigrid: the system assembled and the hierarchy set up once per step (at its first
         // iteration, or under "auto" where block Jacobi's CG runs long) and kept for the step's
-        // later iterations, as their preconditioner and their CG's product (module docs)
+        // later iterations, as their preconditioner and their CG's product (module docs);
+        // cholesky: the same where the factor is due, else the factor kept from an earlier
+        // step with the matrix-free product, nothing assembled
         let preconditioner = self.params.preconditioner;
         if matches!(
             preconditioner,
             Preconditioner::Multigrid | Preconditioner::Cholesky
         ) && !s.system_assembled
         {
-            self.set_up_assembled(s, model, h2);
+            if preconditioner == Preconditioner::Cholesky && !s.factor_due && s.factor_valid() {
+                s.factor_held = true;
+            } else {
+                self.set_up_assembled(s, model, h2);
+            }
         }
         // CG to the forcing term, no tighter than the tolerance needs (near it, a third of the
         // way there), in the force residual's own measure — the largest per-vertex residual
@@ -792,9 +819,10 @@ fn largest_relative(model: &Model, r: &[Vec3], h2: Real) -> Real {
 /// `z = B r`: the Cholesky solve, one multigrid cycle, or `D⁻¹ r`.
 fn apply_preconditioner(s: &mut NewtonScratch) {
     let clock = Instant::now();
-    let by = match s.system_assembled {
-        true => s.assembled_by,
-        false => AssembledPreconditioner::Blocks,
+    let by = match (s.system_assembled, s.factor_held) {
+        (true, _) => s.assembled_by,
+        (false, true) => AssembledPreconditioner::Cholesky,
+        (false, false) => AssembledPreconditioner::Blocks,
     };
     let cholesky = s.cholesky.as_mut().and_then(Option::as_mut);
     if let (AssembledPreconditioner::Cholesky, Some(cholesky)) = (by, cholesky) {
@@ -938,6 +966,35 @@ mod tests {
             cholesky < multigrid,
             "{cholesky} against multigrid's {multigrid}"
         );
+    }
+
+    /// Under `"cholesky"` a step whose factor is not due holds the factor of an earlier step
+    /// and assembles nothing (CG's product is then the matrix-free one), and such steps are
+    /// solved like the others (cloth landing on the ball, 80 steps).
+    #[test]
+    fn a_held_factor_assembles_nothing_and_the_step_is_solved() {
+        let (model, mut state, params) = newton_scene(
+            "cloth-over-ball",
+            &[
+                "solver.preconditioner=cholesky",
+                "membrane.transform.translate=[0.0, 0.255, 0.0]",
+            ],
+        );
+        let tolerance = params.force_tolerance;
+        let mut solver = Solver::new(&model, params, &state);
+        let (mut held, mut assemblies) = (0, 0);
+        for _ in 0..80 {
+            let report = solver.step(&model, &mut state).unwrap();
+            assert!(report.force_residual <= tolerance, "{report:?}");
+            let s = &solver.newton;
+            if s.factor_held && !s.system_assembled {
+                assert_eq!(s.assemblies, 0, "{report:?}");
+                held += 1;
+            }
+            assemblies += s.assemblies;
+        }
+        assert!(held >= 40, "{held} of 80 steps held the factor");
+        assert!(assemblies < 40, "{assemblies} assemblies in 80 steps");
     }
 
     /// The step's reported force residual, taken from its last pass B where the iterate ended
