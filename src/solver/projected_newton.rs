@@ -843,7 +843,7 @@ fn apply_preconditioner(s: &mut NewtonScratch) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::solver::SolverParams;
+    use crate::solver::{SolverParams, StepReport};
 
     /// Built-in `scene` at its ci preset under `newton-pcg`, with `sets`.
     fn newton_scene(scene: &str, sets: &[&str]) -> (Model, State, SolverParams) {
@@ -859,7 +859,7 @@ mod tests {
 
     /// One step of the ci hanging cloth with its free vertices squashed towards their centre
     /// by `factor`, under `newton-pcg` with `sets`.
-    fn squashed_cloth_step(factor: Real, sets: &[&str]) -> (Solver, crate::solver::StepReport) {
+    fn squashed_cloth_step(factor: Real, sets: &[&str]) -> (Solver, StepReport) {
         let (model, mut state, params) = newton_scene("hanging-cloth", sets);
         let centre = model.rest_positions.iter().sum::<Vec3>() / model.vertex_count() as Real;
         for (j, p) in state.positions.iter_mut().enumerate() {
@@ -929,31 +929,37 @@ mod tests {
         assert!(report.iterations <= 12, "{report:?}");
     }
 
-    /// Under `"cholesky"` a cloth landing on the ball (obstacle barrier, friction) solves every
-    /// step, with the factor kept across steps and CG near its one iteration per Newton
-    /// iteration (1.03 per Newton iteration at ci, the measuring one counted); the same steps
-    /// under multigrid take more (1.69).
+    /// 80 steps of the ci cloth landing on the ball (obstacle barrier, friction) under
+    /// `preconditioner`, each solved; `each` sees the solver and the report after every step.
+    fn land_on_ball(preconditioner: &str, mut each: impl FnMut(&Solver, &StepReport)) {
+        let set = format!("solver.preconditioner={preconditioner}");
+        let (model, mut state, params) = newton_scene(
+            "cloth-over-ball",
+            &[&set, "membrane.transform.translate=[0.0, 0.255, 0.0]"],
+        );
+        let tolerance = params.force_tolerance;
+        let mut solver = Solver::new(&model, params, &state);
+        for _ in 0..80 {
+            let report = solver.step(&model, &mut state).unwrap();
+            assert!(report.force_residual <= tolerance, "{report:?}");
+            each(&solver, &report);
+        }
+    }
+
+    /// Under `"cholesky"` a cloth landing on the ball solves every step, with the factor kept
+    /// across steps and CG near its one iteration per Newton iteration (1.58 per Newton
+    /// iteration at ci, the measuring one counted, with the held factor's matrix-free product;
+    /// 1.03 when every step assembled); the same steps under multigrid take more (6.51).
     #[test]
     fn the_cholesky_factor_solves_the_newton_systems_in_few_cg_iterations() {
         let run = |preconditioner: &str| {
-            let set = format!("solver.preconditioner={preconditioner}");
-            let (model, mut state, params) = newton_scene(
-                "cloth-over-ball",
-                &[&set, "membrane.transform.translate=[0.0, 0.255, 0.0]"],
-            );
-            let tolerance = params.force_tolerance;
-            let mut solver = Solver::new(&model, params, &state);
-            let (mut newton, mut cg) = (0, 0);
-            for _ in 0..80 {
-                let report = solver.step(&model, &mut state).unwrap();
-                assert!(report.force_residual <= tolerance, "{report:?}");
+            let (mut newton, mut cg, mut factored) = (0, 0, false);
+            land_on_ball(preconditioner, |solver, report| {
                 (newton, cg) = (newton + report.iterations, cg + report.linear_iterations);
-            }
-            let factored = solver.newton.cholesky.as_ref().and_then(Option::as_ref);
-            (
-                cg as Real / newton as Real,
-                factored.is_some_and(|c| c.valid),
-            )
+                let factor = solver.newton.cholesky.as_ref().and_then(Option::as_ref);
+                factored = factor.is_some_and(|c| c.valid);
+            });
+            (cg as Real / newton as Real, factored)
         };
         let (cholesky, factored) = run("cholesky");
         let (multigrid, _) = run("multigrid");
@@ -970,29 +976,18 @@ mod tests {
 
     /// Under `"cholesky"` a step whose factor is not due holds the factor of an earlier step
     /// and assembles nothing (CG's product is then the matrix-free one), and such steps are
-    /// solved like the others (cloth landing on the ball, 80 steps).
+    /// solved like the others (54 of the 80 steps hold it, 20 assemblies in all).
     #[test]
     fn a_held_factor_assembles_nothing_and_the_step_is_solved() {
-        let (model, mut state, params) = newton_scene(
-            "cloth-over-ball",
-            &[
-                "solver.preconditioner=cholesky",
-                "membrane.transform.translate=[0.0, 0.255, 0.0]",
-            ],
-        );
-        let tolerance = params.force_tolerance;
-        let mut solver = Solver::new(&model, params, &state);
         let (mut held, mut assemblies) = (0, 0);
-        for _ in 0..80 {
-            let report = solver.step(&model, &mut state).unwrap();
-            assert!(report.force_residual <= tolerance, "{report:?}");
+        land_on_ball("cholesky", |solver, report| {
             let s = &solver.newton;
             if s.factor_held && !s.system_assembled {
                 assert_eq!(s.assemblies, 0, "{report:?}");
                 held += 1;
             }
             assemblies += s.assemblies;
-        }
+        });
         assert!(held >= 40, "{held} of 80 steps held the factor");
         assert!(assemblies < 40, "{assemblies} assemblies in 80 steps");
     }
