@@ -3,13 +3,16 @@
 //! and two numbers per value: the mean dihedral angle between adjacent triangles (how much the
 //! cloth folds and wrinkles) and how far the overhang hangs below the table top.
 //!
+//! The overhang's trend is judged to within its noise: one more run per sweep, k_b = 0 on a
+//! second jitter of the mesh, measures how much the mesh alone moves it ([`NOISE_SEED`]).
+//!
 //! Twice: with the default bending length ℓ_b = 7 mm ([`DEFAULT_BENDING_LENGTH`], Table 1's bond
 //! length: the paper's bending energy measures bonds in units of the vertex's longest rest bond,
 //! so its k_b acts over the bond length), and, for contrast, with ℓ_b = ξ (the plate-theory
 //! convention, rigidity k_b ξ², 25 times softer at ξ = 1.4 mm).
 
 use super::data::Table;
-use super::measure::{chain, dihedral_angles, monotone, monotone_within, Trend};
+use super::measure::{chain, dihedral_angles, monotone_within, Trend};
 use super::plot::{LinePlot, Series};
 use super::sim::{render_tiles, sheet, Sim};
 use super::{Check, Context, Figure, Info, Section};
@@ -38,6 +41,12 @@ const THICKNESS: Real = 0.0014;
 /// this much from contact and friction events alone).
 const FOLD_NOISE: Real = 0.01;
 
+/// The jitter seed of the second mesh that measures the overhang's noise: the scene's cloth
+/// (seed 11) and this one at k_b = 0, whose overhangs differ by what a change of the mesh
+/// alone does (session 27, seeds 11–15 at the quick size: 137.8–159.7 mm at k_b = 0, and the
+/// step to k_b = 0.003 s₀ on the same mesh +1.6, +6.7, −0.9, +0.9, −5.9 mm: inside it).
+const NOISE_SEED: u64 = 12;
+
 /// Height of the table top in `cloth-on-table` [m].
 const TABLE_TOP: Real = 0.725;
 
@@ -63,6 +72,8 @@ struct Sweep {
     folds: Vec<Real>,
     hangs: Vec<Real>,
     tiles: Vec<Tile>,
+    /// The overhang at k_b = 0 on the second mesh ([`NOISE_SEED`]).
+    noise_hang: Real,
 }
 
 /// Runs it.
@@ -77,7 +88,7 @@ pub fn run(ctx: &Context) -> Result<Section> {
     );
     let lengths: [Option<Real>; 2] = [None, Some(THICKNESS)];
     ctx.progress
-        .length((lengths.len() * BENDING.len() * (frames + 1)) as u64);
+        .length((lengths.len() * (BENDING.len() + 1) * (frames + 1)) as u64);
     let mut table = Table::new(&[
         "bending_length_m",
         "bending_over_s0",
@@ -106,8 +117,11 @@ pub fn run(ctx: &Context) -> Result<Section> {
             folds: Vec::new(),
             hangs: Vec::new(),
             tiles: Vec::new(),
+            noise_hang: Real::NAN,
         };
-        for &kb in &BENDING {
+        // each k_b on the scene's mesh, then k_b = 0 on the second mesh (the overhang's noise)
+        let runs = BENDING.iter().map(|&kb| (kb, None)).chain([(0.0, Some(NOISE_SEED))]);
+        for (kb, seed) in runs {
             ctx.progress.message(&format!("k_b = {kb} s₀, {}", sweep.label));
             let mut overrides = vec![
                 format!("quality={}", if ctx.quick() { "ci" } else { "default" }),
@@ -120,6 +134,9 @@ pub fn run(ctx: &Context) -> Result<Section> {
             if let Some(l) = length {
                 overrides.push(format!("membrane.bending_length={l}"));
             }
+            if let Some(seed) = seed {
+                overrides.push(format!("membrane.mesh.seed={seed}"));
+            }
             let mut sim = Sim::load("cloth-on-table", &overrides)?;
             let clock = std::time::Instant::now();
             sim.run_frames(ctx, frames - hang_frames)?;
@@ -129,6 +146,11 @@ pub fn run(ctx: &Context) -> Result<Section> {
                 hang_sum += hang_below_table(&sim);
             }
             let hang_mean = hang_sum / hang_frames as Real;
+            ctx.progress.advance(1);
+            if seed.is_some() {
+                sweep.noise_hang = hang_mean;
+                continue;
+            }
             let seconds = clock.elapsed().as_secs_f64();
             let (mean, max) = dihedral_angles(&sim.state.positions, &sim.model.triangles);
             let hang = hang_below_table(&sim);
@@ -160,7 +182,6 @@ pub fn run(ctx: &Context) -> Result<Section> {
             };
             let snapshot = sim.snapshot(caption);
             sweep.tiles.extend(render_tiles(&sim, &[snapshot], tile));
-            ctx.progress.advance(1);
         }
         sweeps.push(sweep);
     }
@@ -212,7 +233,8 @@ pub fn run(ctx: &Context) -> Result<Section> {
          length; rigidity k_b ℓ_b², the same at every resolution: docs/scenes.md, \"Bending\"), \
          and once, for contrast, with `membrane.bending_length` = ξ = {:.1} mm (plate theory's \
          convention). A visible effect: each measure monotone in k_b and changed by at least \
-         {:.0} % across the sweep.",
+         {:.0} % across the sweep; the overhang to within its noise, measured by one more run \
+         per sweep at k_b = 0 on a second jitter of the mesh (seed {NOISE_SEED}).",
         resolution[0],
         resolution[1],
         DEFAULT_BENDING_LENGTH * 1e3,
@@ -254,19 +276,27 @@ pub fn run(ctx: &Context) -> Result<Section> {
                 -fold_change * 1e2
             ),
         ));
+        // the overhang's noise: what another jitter of the same cloth's mesh changes at k_b = 0
+        let scale = s.hangs.iter().fold(0.0 as Real, |m, v| m.max(v.abs()));
+        let noise = (s.noise_hang - s.hangs[0]).abs();
         section.checks.push(Check::new(
             format!(
-                "{}: a stiffer k_b resists draping (the overhang hangs less far down, by at \
-                 least {:.0} % across the sweep)",
+                "{}: a stiffer k_b resists draping (the overhang hangs less far down, to within \
+                 the noise of the mesh, and by at least {:.0} % across the sweep)",
                 s.label,
                 VISIBLE * 1e2
             ),
-            monotone(&s.hangs, Trend::Decreasing) && hang_change >= VISIBLE,
+            monotone_within(&s.hangs, Trend::Decreasing, noise / scale)
+                && hang_change >= VISIBLE,
             format!(
                 "lowest point below the table top, mean of the last {hang_frames} frames: {} \
-                 ({:+.0} %)",
+                 ({:+.0} %); noise: at k_b = 0 the cloth on a second mesh (jitter seed \
+                 {NOISE_SEED}) hangs {:.1} mm, {:.1} mm ({:.1} %) from the first",
                 chain(&s.hangs, |v| format!("{:.1} mm", v * 1e3)),
-                -hang_change * 1e2
+                -hang_change * 1e2,
+                s.noise_hang * 1e3,
+                noise * 1e3,
+                noise / scale * 1e2
             ),
         ));
     }
