@@ -9,8 +9,9 @@
 //! assembled matrix with the iterate's obstacle blocks and self-contact terms, so where these
 //! did not change since the set-up the preconditioned system is the identity and CG stops
 //! after one iteration; else it corrects for what changed. A later step that holds the factor
-//! assembles nothing: its product is the matrix-free one ([`super::projected_newton`]). The factorization and the solves run on one thread
-//! (`Par::Seq`), so the result has the same bits on any thread count.
+//! assembles nothing: its product is the matrix-free one ([`super::projected_newton`]). The
+//! factorization and the solves run on one thread (`Par::Seq`), so the result has the same
+//! bits on any thread count.
 
 use super::assembly::BlockCsr;
 use crate::math::{Real, Sym3, Vec3};

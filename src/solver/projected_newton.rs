@@ -19,8 +19,8 @@
 //!   frame's first step), so a step whose factor is not due assembles nothing: its CG is
 //!   preconditioned by the held factor and its product is the matrix-free one, the iterate's
 //!   exact Hessian (the default skirt: 357–425 → 262–267 ms per frame; cloth-over-ball 5.00
-//!   → 4.67 Newton iterations per step, 162 → 104 assemblies in 120 steps). Forcing term (Eisenstat–Walker):
-//!   `‖r − (M + h² H) p‖ ≤ min(½, √(‖r‖/‖r₀‖)) ‖r‖` with `r₀` the step's first residual.
+//!   → 4.67 Newton iterations per step, 162 → 104 assemblies in 120 steps). Forcing term
+//!   (Eisenstat–Walker): `‖r − (M + h² H) p‖ ≤ min(½, √(‖r‖/‖r₀‖)) ‖r‖` with `r₀` the step's first residual.
 //! - Obstacles: in the potential, as the log barrier of [`super::obstacle_barrier`] (energy,
 //!   gradient and a PSD 3×3 Hessian block per vertex, the block also in the preconditioner);
 //!   the iterate is not projected, and the obstacle contacts that friction and the residual's
@@ -134,10 +134,6 @@ pub struct NewtonScratch {
     /// CG is preconditioned by the cycle and its product is the assembled matrix (module docs);
     /// else the product is matrix-free.
     system_assembled: bool,
-    /// `"cholesky"`: whether this step's CG is preconditioned by the factor kept from an
-    /// earlier step, with the matrix-free product (the step's system not assembled: module
-    /// docs).
-    factor_held: bool,
     /// The force residual of the step's last iteration.
     last_residual: Option<Real>,
     /// Assemblies of the step's system so far, and the iterations (pass B) since the last.
@@ -206,7 +202,6 @@ impl NewtonScratch {
             assembled_by: AssembledPreconditioner::default(),
             factor_due: true,
             system_assembled: false,
-            factor_held: false,
             last_residual: None,
             assemblies: 0,
             matrix_age: 0,
@@ -220,7 +215,6 @@ impl NewtonScratch {
         self.factor_due |= refresh;
         self.projected = false;
         self.system_assembled = false;
-        self.factor_held = false;
         self.last_residual = None;
         self.assemblies = 0;
         self.matrix_age = 0;
@@ -230,7 +224,8 @@ impl NewtonScratch {
         self.residual_at_terms = None;
     }
 
-    /// Whether a Cholesky factor is held from an earlier set-up.
+    /// Whether a Cholesky factor is held from an earlier set-up; while the step's system is not
+    /// assembled, CG is then preconditioned by it with the matrix-free product (module docs).
     fn factor_valid(&self) -> bool {
         self.assembled_by == AssembledPreconditioner::Cholesky
             && self
@@ -465,9 +460,8 @@ impl Solver {
             Preconditioner::Multigrid | Preconditioner::Cholesky
         ) && !s.system_assembled
         {
-            if preconditioner == Preconditioner::Cholesky && !s.factor_due && s.factor_valid() {
-                s.factor_held = true;
-            } else {
+            // (a held factor: nothing to set up)
+            if preconditioner != Preconditioner::Cholesky || s.factor_due || !s.factor_valid() {
                 self.set_up_assembled(s, model, h2);
             }
         }
@@ -819,10 +813,9 @@ fn largest_relative(model: &Model, r: &[Vec3], h2: Real) -> Real {
 /// `z = B r`: the Cholesky solve, one multigrid cycle, or `D⁻¹ r`.
 fn apply_preconditioner(s: &mut NewtonScratch) {
     let clock = Instant::now();
-    let by = match (s.system_assembled, s.factor_held) {
-        (true, _) => s.assembled_by,
-        (false, true) => AssembledPreconditioner::Cholesky,
-        (false, false) => AssembledPreconditioner::Blocks,
+    let by = match s.system_assembled || s.factor_valid() {
+        true => s.assembled_by,
+        false => AssembledPreconditioner::Blocks,
     };
     let cholesky = s.cholesky.as_mut().and_then(Option::as_mut);
     if let (AssembledPreconditioner::Cholesky, Some(cholesky)) = (by, cholesky) {
@@ -982,7 +975,7 @@ mod tests {
         let (mut held, mut assemblies) = (0, 0);
         land_on_ball("cholesky", |solver, report| {
             let s = &solver.newton;
-            if s.factor_held && !s.system_assembled {
+            if s.factor_valid() && !s.system_assembled {
                 assert_eq!(s.assemblies, 0, "{report:?}");
                 held += 1;
             }
