@@ -11,8 +11,9 @@
 use crate::contact::grid::Aabb;
 use crate::math::{Real, Vec3};
 
-/// Primitives per leaf.
-const LEAF_SIZE: usize = 4;
+/// Primitives per leaf (8 against 4: 7.6M against 11.8M nodes visited in a full query of the
+/// paper-size skirt, the same primitives tested; docs/scenes.md).
+const LEAF_SIZE: usize = 8;
 
 #[derive(Clone, Copy, Debug)]
 struct Node {
@@ -24,6 +25,9 @@ struct Node {
     count: u32,
     /// Inner: index of the right child.
     right: u32,
+    /// One past the last leaf position (into `order`) of the subtree: a subtree holds the
+    /// positions `..end` of a contiguous range.
+    end: u32,
 }
 
 /// The hierarchy (module docs).
@@ -32,9 +36,13 @@ pub struct Bvh {
     nodes: Vec<Node>,
     /// Primitive ids in leaf order.
     order: Vec<u32>,
+    /// Each primitive's position in `order`.
+    position: Vec<u32>,
     /// Per node: the box of its primitives at rest and their group (a membrane), or
     /// [`MIXED`] (see [`Bvh::set_rest`]; empty until set).
     rest: Vec<(Aabb, u32)>,
+    /// The same per primitive, in leaf order (`order`), for the test inside a leaf.
+    leaf_rest: Vec<(Aabb, u32)>,
 }
 
 /// The group of a node whose primitives belong to more than one group.
@@ -52,10 +60,16 @@ impl Bvh {
         let mut bvh = Bvh {
             nodes: Vec::with_capacity(2 * centroids.len() / LEAF_SIZE + 1),
             order: (0..centroids.len() as u32).collect(),
+            position: Vec::new(),
             rest: Vec::new(),
+            leaf_rest: Vec::new(),
         };
         if !centroids.is_empty() {
             bvh.split(centroids, 0, centroids.len());
+        }
+        bvh.position = vec![0; centroids.len()];
+        for (k, &p) in bvh.order.iter().enumerate() {
+            bvh.position[p as usize] = k as u32;
         }
         bvh
     }
@@ -68,6 +82,7 @@ impl Bvh {
             first: start as u32,
             count: (end - start) as u32,
             right: 0,
+            end: end as u32,
         });
         if end - start <= LEAF_SIZE {
             return index;
@@ -117,8 +132,14 @@ impl Bvh {
     }
 
     /// Stores per node the box of its primitives' rest boxes and their common group (or
-    /// [`MIXED`]), for [`Bvh::query_pruned`]. The tree's shape does not change.
+    /// [`MIXED`]), and per primitive its own, for [`Bvh::query_pruned`]. The tree's shape
+    /// does not change.
     pub fn set_rest(&mut self, rest: &[Aabb], group: &[u32]) {
+        self.leaf_rest = self
+            .order
+            .iter()
+            .map(|&p| (rest[p as usize], group[p as usize]))
+            .collect();
         self.rest = vec![(EMPTY, MIXED); self.nodes.len()];
         for k in (0..self.nodes.len()).rev() {
             let node = self.nodes[k];
@@ -138,15 +159,35 @@ impl Bvh {
         }
     }
 
-    /// [`Bvh::query`], skipping every subtree for which `prune(current bounds, rest bounds,
-    /// group)` holds (requires [`Bvh::set_rest`]; without it nothing is pruned).
+    /// [`Bvh::query`], skipping every subtree, and every primitive of a leaf, for which
+    /// `prune(current bounds, rest bounds, group, single)` holds, `single` where the boxes are
+    /// one primitive's (requires [`Bvh::set_rest`]; without it nothing is pruned). A leaf's
+    /// primitives are tested one by one: on a mesh finer than the query's reach most of the
+    /// rest neighbours that a leaf's union keeps are pruned there (docs/scenes.md, "The
+    /// broad phase of a fine mesh").
     pub fn query_pruned(
         &self,
         query: &Aabb,
         boxes: &[Aabb],
-        prune: impl Fn(&Aabb, &Aabb, u32) -> bool,
+        prune: impl Fn(&Aabb, &Aabb, u32, bool) -> bool,
+        visit: impl FnMut(u32),
+    ) {
+        self.query_pruned_after(None, query, boxes, prune, visit);
+    }
+
+    /// [`Bvh::query_pruned`] over the primitives that come after primitive `after` in the
+    /// tree's leaf order (all with `None`): a self-join of the tree's primitives that queries
+    /// each one with this finds every pair once, from one side, and skips the subtrees that
+    /// lie wholly before it (about half the tree).
+    pub fn query_pruned_after(
+        &self,
+        after: Option<u32>,
+        query: &Aabb,
+        boxes: &[Aabb],
+        prune: impl Fn(&Aabb, &Aabb, u32, bool) -> bool,
         mut visit: impl FnMut(u32),
     ) {
+        let from = after.map_or(0, |p| self.position[p as usize] + 1);
         if self.nodes.is_empty() {
             return;
         }
@@ -154,19 +195,28 @@ impl Bvh {
         stack.push(0);
         while let Some(k) = stack.pop() {
             let node = &self.nodes[k as usize];
-            if !node.bounds.overlaps(query) {
+            if node.end <= from || !node.bounds.overlaps(query) {
                 continue;
             }
             if let Some((rest, group)) = self.rest.get(k as usize) {
-                if prune(&node.bounds, rest, *group) {
+                if prune(&node.bounds, rest, *group, false) {
                     continue;
                 }
             }
             if node.count > 0 {
-                for &p in &self.order[node.first as usize..(node.first + node.count) as usize] {
-                    if boxes[p as usize].overlaps(query) {
-                        visit(p);
+                let first = node.first.max(from) as usize;
+                let range = first..(node.first + node.count) as usize;
+                for (k, &p) in range.clone().zip(&self.order[range]) {
+                    let b = &boxes[p as usize];
+                    if !b.overlaps(query) {
+                        continue;
                     }
+                    if let Some((rest, group)) = self.leaf_rest.get(k) {
+                        if prune(b, rest, *group, true) {
+                            continue;
+                        }
+                    }
+                    visit(p);
                 }
             } else {
                 stack.push(node.right);
@@ -177,7 +227,7 @@ impl Bvh {
 
     /// Calls `visit(p)` for every primitive whose (refitted) box overlaps `query`.
     pub fn query(&self, query: &Aabb, boxes: &[Aabb], visit: impl FnMut(u32)) {
-        self.query_pruned(query, boxes, |_, _, _| false, visit);
+        self.query_pruned(query, boxes, |_, _, _, _| false, visit);
     }
 }
 
@@ -230,13 +280,18 @@ mod tests {
         let mut all = Vec::new();
         bvh.query(&q, &boxes, |p| all.push(p));
         let mut unpruned = Vec::new();
-        bvh.query_pruned(&q, &boxes, |_, _, _| false, |p| unpruned.push(p));
+        bvh.query_pruned(&q, &boxes, |_, _, _, _| false, |p| unpruned.push(p));
         assert_eq!(all, unpruned);
-        // pruning group 1 keeps every group-0 primitive (and only mixed leaves' group-1 ones)
+        // pruning group 1 keeps every group-0 primitive and no group-1 one (a mixed leaf's
+        // are tested one by one)
         let mut pruned = Vec::new();
-        bvh.query_pruned(&q, &boxes, |_, _, g| g == 1, |p| pruned.push(p));
+        bvh.query_pruned(&q, &boxes, |_, _, g, _| g == 1, |p| pruned.push(p));
         let zeros = |v: &[u32]| v.iter().filter(|&&p| group[p as usize] == 0).count();
         assert_eq!(zeros(&pruned), zeros(&all));
-        assert!(pruned.len() - zeros(&pruned) < (all.len() - zeros(&all)) / 4);
+        assert!(
+            all.len() > zeros(&all),
+            "the query holds group-1 primitives"
+        );
+        assert_eq!(pruned.len(), zeros(&pruned));
     }
 }

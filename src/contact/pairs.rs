@@ -382,14 +382,15 @@ impl ContactTopology {
             }
             if ma == mb {
                 let (a, b) = vertices.split_at(kind.first_len());
-                let nearest = a
+                // apart > nearest / 2, squared (apart ≥ 0 here)
+                let nearest_squared = a
                     .iter()
                     .flat_map(|&p| {
                         b.iter()
-                            .map(move |&q| (rest[p as usize] - rest[q as usize]).length())
+                            .map(move |&q| (rest[p as usize] - rest[q as usize]).length_squared())
                     })
                     .fold(Real::INFINITY, Real::min);
-                if apart > 0.5 * nearest {
+                if 4.0 * apart * apart > nearest_squared {
                     return None;
                 }
             }
@@ -443,26 +444,47 @@ impl ContactTopology {
         // a subtree of the querying primitive's own membrane whose boxes stay farther away
         // than half the largest rest distance to it holds only pairs whose (scaled) reach is
         // below their distance: `make` would drop each of them, so the subtree is skipped —
-        // the traversal visits the rest neighbourhood of a few edges, not all within the reach
-        let rest_neighbours = |own: u32, now: Aabb, at_rest: Aabb| {
-            move |bounds: &Aabb, rest_bounds: &Aabb, group: u32| {
-                group == own && now.distance(bounds) > 0.5 * at_rest.farthest(rest_bounds)
+        // the traversal visits the rest neighbourhood of a few edges, not all within the reach;
+        // a single primitive's rest distance is bounded more tightly: two edges' by the
+        // distance of their midpoints (their rest boxes' centres), a vertex's to a triangle by
+        // its distance to a vertex of the triangle on the nearest face of the triangle's
+        // (tight) rest box ([`nearest_face_bound`]) (the paper-size skirt: 2.6M → 1.1M pairs
+        // made in a full query, the same candidates)
+        let rest_neighbours = |own: u32, now: Aabb, at_rest: Aabb, segment: bool| {
+            move |bounds: &Aabb, rest_bounds: &Aabb, group: u32, single: bool| {
+                if group != own {
+                    return false;
+                }
+                let centre = |b: &Aabb| (b.min + b.max) * 0.5;
+                let farthest = match (single, segment) {
+                    (false, _) => at_rest.farthest(rest_bounds),
+                    (true, true) => (centre(&at_rest) - centre(rest_bounds)).length(),
+                    (true, false) => nearest_face_bound(at_rest.min, rest_bounds),
+                };
+                now.distance(bounds) > 0.5 * farthest
             }
         };
         // vertex–triangle: each (renewed) vertex's box grown by the reach against the
         // triangle tree
-        let mut pairs: Vec<(ContactPair, Real)> = vertices
+        // (the renewed primitives listed first, so that the threads share out those alone)
+        let queried: Vec<u32> = (0..vertices.len() as u32)
+            .filter(|&k| is_renewed(vertices[k as usize]))
+            .collect();
+        let mut pairs: Vec<(ContactPair, Real)> = queried
             .par_iter()
-            .enumerate()
-            .filter(|(_, &v)| is_renewed(v))
-            .flat_map_iter(|(k, &v)| {
+            .flat_map_iter(|&k| {
+                let v = vertices[k as usize];
                 let query = boxes[v as usize].inflated(r);
                 let p = rest[v as usize];
-                let prune =
-                    rest_neighbours(membrane(v), boxes[v as usize], Aabb { min: p, max: p });
+                let prune = rest_neighbours(
+                    membrane(v),
+                    boxes[v as usize],
+                    Aabb { min: p, max: p },
+                    false,
+                );
                 let mut found = Vec::new();
                 triangle_tree.query_pruned(&query, &tri_boxes, prune, |t| {
-                    found.extend(vertex_triangle(k as u32, t));
+                    found.extend(vertex_triangle(k, t));
                 });
                 found
             })
@@ -470,11 +492,12 @@ impl ContactTopology {
         if let Some(renewed) = renewed {
             // triangles with a renewed vertex against the vertices that were not renewed
             let (vertex_tree, vertex_boxes) = (&self.vertex_tree, &vertex_boxes);
-            let from_triangles: Vec<(ContactPair, Real)> = triangles
+            let touching: Vec<usize> = (0..triangles.len())
+                .filter(|&t| touches(&triangles[t][..]))
+                .collect();
+            let from_triangles: Vec<(ContactPair, Real)> = touching
                 .par_iter()
-                .enumerate()
-                .filter(|(_, t)| touches(&t[..]))
-                .flat_map_iter(|(t, _)| {
+                .flat_map_iter(|&t| {
                     let mut found = Vec::new();
                     vertex_tree.query(&tri_boxes[t], vertex_boxes, |k| {
                         if !renewed[vertices[k as usize] as usize] {
@@ -486,20 +509,26 @@ impl ContactTopology {
                 .collect();
             pairs.extend(from_triangles);
         }
-        // edge–edge: each (touching) edge against the edge tree, each pair once (i < j, or
-        // only from the touching side)
-        let from_edges: Vec<(ContactPair, Real)> = (0..edges.len() as u32)
-            .into_par_iter()
+        // edge–edge: each (touching) edge against the edge tree, each pair once — a full
+        // query from the edge that comes first in the tree's leaf order (the subtrees before
+        // it skipped), an incremental one from the touching side (both sides where both
+        // touch, kept from the one with i < j) — and made with i < j
+        let full = renewed.is_none();
+        let touching: Vec<u32> = (0..edges.len() as u32)
             .filter(|&i| touches(&edges[i as usize][..]))
-            .flat_map_iter(|i| {
+            .collect();
+        let from_edges: Vec<(ContactPair, Real)> = touching
+            .par_iter()
+            .flat_map_iter(|&i| {
                 let e = edges[i as usize];
                 let at_rest = Aabb::of_points(&[rest[e[0] as usize], rest[e[1] as usize]]);
-                let prune = rest_neighbours(membrane(e[0]), edge_boxes[i as usize], at_rest);
+                let prune = rest_neighbours(membrane(e[0]), edge_boxes[i as usize], at_rest, true);
                 let query = edge_boxes[i as usize].inflated(r);
                 let mut found = Vec::new();
-                edge_tree.query_pruned(&query, &edge_boxes, prune, |j| {
-                    if j > i {
-                        found.extend(edge_edge(i, j));
+                let after = full.then_some(i);
+                edge_tree.query_pruned_after(after, &query, &edge_boxes, prune, |j| {
+                    if full || j > i {
+                        found.extend(edge_edge(i.min(j), i.max(j)));
                     } else if j < i && !touches(&edges[j as usize][..]) {
                         found.extend(edge_edge(j, i)); // as the full query lists it
                     }
@@ -512,6 +541,19 @@ impl ContactTopology {
         pairs.retain(|(p, _)| p.barrier.thickness > 0.0);
         pairs
     }
+}
+
+/// An upper bound of the distance from `p` to the nearest corner of a primitive whose tight
+/// box is `b`: each face of `b` holds one of its corners, so `p`'s largest distance to the
+/// points of a face bounds its distance to that corner; the smallest over the six faces.
+fn nearest_face_bound(p: Vec3, b: &Aabb) -> Real {
+    let (low, high) = ((p - b.min).abs(), (b.max - p).abs());
+    let (far, near) = (low.max(high), low.min(high));
+    let total = far.length_squared();
+    let best = (0..3)
+        .map(|a| total - far[a] * far[a] + near[a] * near[a])
+        .fold(Real::INFINITY, Real::min);
+    best.sqrt()
 }
 
 #[cfg(test)]
@@ -677,6 +719,24 @@ mod tests {
             }
         }
         assert!(within > 100, "the test sees pairs within reach: {within}");
+        // exactly the pairs whose primitive boxes come within their (rest-fitted) reach: the
+        // trees' pruning (subtrees and single primitives by rest distance, the leaf-order
+        // half of the edge self-join) drops none of them
+        let union = |vs: &[u32]| {
+            vs.iter()
+                .fold(boxes[vs[0] as usize], |b, &v| b.union(boxes[v as usize]))
+        };
+        let expected: std::collections::HashSet<(u8, [u32; 4])> = all
+            .iter()
+            .filter(|&&(kind, vertices)| {
+                let (a, b) = vertices.split_at(kind.first_len());
+                let apart = union(a).distance(&union(b));
+                let (_, r) = reach(kind, vertices);
+                apart <= r
+            })
+            .map(|&(kind, vertices)| (kind as u8, vertices))
+            .collect();
+        assert_eq!(listed, expected);
         // and the pruning keeps fewer than the box overlaps
         assert!(
             pairs.len() < brute(&topo, &boxes),
@@ -701,6 +761,24 @@ mod tests {
         assert!(topo.boxes_hold(&boxes, &x, &[Vec3::ZERO; 2]));
         x[7].y += 0.2e-3;
         assert!(!topo.boxes_hold(&boxes, &x, &[Vec3::ZERO; 2]));
+    }
+
+    #[test]
+    fn the_nearest_face_bound_is_not_below_the_nearest_corner() {
+        let mut rng = crate::contact::distance::test_support::Rng(11);
+        for _ in 0..2000 {
+            let corners = [rng.vec(), rng.vec(), rng.vec()];
+            let p = 2.0 * rng.vec();
+            let bound = nearest_face_bound(p, &Aabb::of_points(&corners));
+            let nearest = corners
+                .iter()
+                .map(|&c| (p - c).length())
+                .fold(Real::INFINITY, Real::min);
+            assert!(bound >= nearest * (1.0 - 1e-12), "{bound} < {nearest}");
+            // and never looser than the farthest point of the box
+            let farthest = Aabb { min: p, max: p }.farthest(&Aabb::of_points(&corners));
+            assert!(bound <= farthest * (1.0 + 1e-12));
+        }
     }
 
     #[test]
