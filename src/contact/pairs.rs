@@ -450,16 +450,16 @@ impl ContactTopology {
         // its distance to a vertex of the triangle on the nearest face of the triangle's
         // (tight) rest box ([`nearest_face_bound`]) (the paper-size skirt: 2.6M → 1.1M pairs
         // made in a full query, the same candidates)
-        let rest_neighbours = |own: u32, now: Aabb, at_rest: Aabb, segment: bool| {
+        let rest_neighbours = |own: u32, now: Aabb, at_rest: Aabb, query: Query| {
             move |bounds: &Aabb, rest_bounds: &Aabb, group: u32, single: bool| {
                 if group != own {
                     return false;
                 }
                 let centre = |b: &Aabb| (b.min + b.max) * 0.5;
-                let farthest = match (single, segment) {
+                let farthest = match (single, query) {
                     (false, _) => at_rest.farthest(rest_bounds),
-                    (true, true) => (centre(&at_rest) - centre(rest_bounds)).length(),
-                    (true, false) => nearest_face_bound(at_rest.min, rest_bounds),
+                    (true, Query::Edge) => (centre(&at_rest) - centre(rest_bounds)).length(),
+                    (true, Query::Vertex) => nearest_face_bound(at_rest.min, rest_bounds),
                 };
                 now.distance(bounds) > 0.5 * farthest
             }
@@ -480,7 +480,7 @@ impl ContactTopology {
                     membrane(v),
                     boxes[v as usize],
                     Aabb { min: p, max: p },
-                    false,
+                    Query::Vertex,
                 );
                 let mut found = Vec::new();
                 triangle_tree.query_pruned(&query, &tri_boxes, prune, |t| {
@@ -522,7 +522,8 @@ impl ContactTopology {
             .flat_map_iter(|&i| {
                 let e = edges[i as usize];
                 let at_rest = Aabb::of_points(&[rest[e[0] as usize], rest[e[1] as usize]]);
-                let prune = rest_neighbours(membrane(e[0]), edge_boxes[i as usize], at_rest, true);
+                let prune =
+                    rest_neighbours(membrane(e[0]), edge_boxes[i as usize], at_rest, Query::Edge);
                 let query = edge_boxes[i as usize].inflated(r);
                 let mut found = Vec::new();
                 let after = full.then_some(i);
@@ -541,6 +542,14 @@ impl ContactTopology {
         pairs.retain(|(p, _)| p.barrier.thickness > 0.0);
         pairs
     }
+}
+
+/// The primitive a tree is queried with (for the rest-neighbour pruning of a single
+/// primitive against it: a vertex against triangles, an edge against edges).
+#[derive(Clone, Copy)]
+enum Query {
+    Vertex,
+    Edge,
 }
 
 /// An upper bound of the distance from `p` to the nearest corner of a primitive whose tight
@@ -783,8 +792,25 @@ mod tests {
 
     #[test]
     fn an_incremental_query_gives_the_full_query_of_the_new_boxes() {
-        let model = two_sheets(0.004);
-        let mut topo = ContactTopology::new(&model, 4.0, 0.1);
+        incremental_matches_full(&two_sheets(0.004), 0.01, 30);
+    }
+
+    #[test]
+    fn an_incremental_query_on_a_mesh_finer_than_the_reach_gives_the_full_query() {
+        // 5 mm spacing, reach 7.5 mm: the rest-neighbour pruning of both trees acts
+        let mut b = ModelBuilder::default();
+        let sheet = crate::mesh::generators::rectangle_grid(0.05, 0.05, 11, 11);
+        let params = MembraneParams::default();
+        b.add_membrane(&sheet, &params).unwrap();
+        b.add_membrane(&sheet.translated(Vec3::new(0.0, 0.004, 0.0)), &params)
+            .unwrap();
+        incremental_matches_full(&b.build().unwrap(), 0.003, 60);
+    }
+
+    /// Renews the boxes of some vertices (moved by up to `moved`, and vertex `one`) and checks
+    /// that the kept pairs with the incremental query's are the full query's.
+    fn incremental_matches_full(model: &Model, moved: Real, one: usize) {
+        let mut topo = ContactTopology::new(model, 4.0, 0.1);
         let rest = &model.rest_positions;
         let mut boxes: Vec<Aabb> = rest
             .iter()
@@ -792,11 +818,11 @@ mod tests {
             .collect();
         let before = topo.candidates(&boxes, rest);
         // some vertices of both sheets get new boxes (moved, larger)
-        let renewed: Vec<bool> = (0..rest.len()).map(|v| v % 7 == 3 || v == 30).collect();
+        let renewed: Vec<bool> = (0..rest.len()).map(|v| v % 7 == 3 || v == one).collect();
         for (v, b) in boxes.iter_mut().enumerate() {
             if renewed[v] {
-                let p = rest[v] + Vec3::new(0.01, -0.002 * (v % 3) as Real, 0.004);
-                *b = Aabb::of_points(&[rest[v], p]).inflated(2e-3);
+                let d = Vec3::new(1.0, -0.2 * (v % 3) as Real, 0.4) * moved;
+                *b = Aabb::of_points(&[rest[v], rest[v] + d]).inflated(2e-3);
             }
         }
         let key = |p: &ContactPair| (p.kind as u8, p.vertices);
