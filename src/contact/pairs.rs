@@ -580,6 +580,18 @@ mod tests {
         b.build().unwrap()
     }
 
+    /// Two sheets 4 mm apart meshed finer than the barrier's reach (5 mm spacing, reach
+    /// 7.5 mm).
+    fn fine_sheets() -> Model {
+        let mut b = ModelBuilder::default();
+        let sheet = crate::mesh::generators::rectangle_grid(0.05, 0.05, 11, 11);
+        let params = MembraneParams::default();
+        b.add_membrane(&sheet, &params).unwrap();
+        b.add_membrane(&sheet.translated(Vec3::new(0.0, 0.004, 0.0)), &params)
+            .unwrap();
+        b.build().unwrap()
+    }
+
     /// Brute force: every non-adjacent pair whose primitive boxes come within the reach.
     fn brute(topo: &ContactTopology, boxes: &[Aabb]) -> usize {
         let r = topo.max_reach;
@@ -647,15 +659,9 @@ mod tests {
 
     #[test]
     fn every_pair_that_can_come_within_its_reach_inside_the_boxes_is_a_candidate() {
-        // a mesh finer than the reach (5 mm spacing, reach 7.5 mm): the pruning by box
-        // distance and rest neighbours matters, and must stay conservative
-        let mut b = ModelBuilder::default();
-        let sheet = crate::mesh::generators::rectangle_grid(0.05, 0.05, 11, 11);
-        let params = MembraneParams::default();
-        b.add_membrane(&sheet, &params).unwrap();
-        b.add_membrane(&sheet.translated(Vec3::new(0.0, 0.004, 0.0)), &params)
-            .unwrap();
-        let model = b.build().unwrap();
+        // a mesh finer than the reach: the pruning by box distance and rest neighbours
+        // matters, and must stay conservative
+        let model = fine_sheets();
         let rest = &model.rest_positions;
         let mut topo = ContactTopology::new(&model, 4.0, 0.1);
         let mut seed = 7u64;
@@ -797,14 +803,8 @@ mod tests {
 
     #[test]
     fn an_incremental_query_on_a_mesh_finer_than_the_reach_gives_the_full_query() {
-        // 5 mm spacing, reach 7.5 mm: the rest-neighbour pruning of both trees acts
-        let mut b = ModelBuilder::default();
-        let sheet = crate::mesh::generators::rectangle_grid(0.05, 0.05, 11, 11);
-        let params = MembraneParams::default();
-        b.add_membrane(&sheet, &params).unwrap();
-        b.add_membrane(&sheet.translated(Vec3::new(0.0, 0.004, 0.0)), &params)
-            .unwrap();
-        incremental_matches_full(&b.build().unwrap(), 0.003, 60);
+        // the rest-neighbour pruning of both trees acts
+        incremental_matches_full(&fine_sheets(), 0.003, 60);
     }
 
     /// Renews the boxes of some vertices (moved by up to `moved`, and vertex `one`) and checks
