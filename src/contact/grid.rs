@@ -88,6 +88,12 @@ impl Aabb {
     pub fn extent(&self) -> Real {
         (self.max - self.min).max_element()
     }
+
+    /// The centre.
+    #[inline]
+    pub fn centre(&self) -> Vec3 {
+        (self.min + self.max) * 0.5
+    }
 }
 
 /// A cell size suited to `boxes`: their mean largest side (at least a tiny positive value).

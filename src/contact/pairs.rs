@@ -451,14 +451,14 @@ impl ContactTopology {
         // (tight) rest box ([`nearest_face_bound`]) (the paper-size skirt: 2.6M → 1.1M pairs
         // made in a full query, the same candidates)
         let rest_neighbours = |own: u32, now: Aabb, at_rest: Aabb, query: Query| {
+            let at_rest_centre = at_rest.centre();
             move |bounds: &Aabb, rest_bounds: &Aabb, group: u32, single: bool| {
                 if group != own {
                     return false;
                 }
-                let centre = |b: &Aabb| (b.min + b.max) * 0.5;
                 let farthest = match (single, query) {
                     (false, _) => at_rest.farthest(rest_bounds),
-                    (true, Query::Edge) => (centre(&at_rest) - centre(rest_bounds)).length(),
+                    (true, Query::Edge) => (at_rest_centre - rest_bounds.centre()).length(),
                     (true, Query::Vertex) => nearest_face_bound(at_rest.min, rest_bounds),
                 };
                 now.distance(bounds) > 0.5 * farthest
@@ -527,11 +527,10 @@ impl ContactTopology {
                 let query = edge_boxes[i as usize].inflated(r);
                 let mut found = Vec::new();
                 let after = full.then_some(i);
+                // (j = i shares its vertices: never made)
                 edge_tree.query_pruned_after(after, &query, &edge_boxes, prune, |j| {
-                    if full || j > i {
+                    if full || j > i || !touches(&edges[j as usize][..]) {
                         found.extend(edge_edge(i.min(j), i.max(j)));
-                    } else if j < i && !touches(&edges[j as usize][..]) {
-                        found.extend(edge_edge(j, i)); // as the full query lists it
                     }
                 });
                 found
