@@ -276,6 +276,9 @@ pub struct Solver {
     split_depth: usize,
     /// The start of each level's try (state, persistent state), kept to reuse the buffers.
     split_saves: Vec<(State, PersistentState)>,
+    /// Per depth, the end of the whole step that ended unsolved ([`Solver::step`]: kept where
+    /// its halves end further from solved).
+    split_wholes: Vec<(State, PersistentState)>,
     /// Positions at t = 0, to which handle motions are applied.
     initial_positions: Vec<Vec3>,
     predicted: Vec<Vec3>,
@@ -363,6 +366,7 @@ impl Solver {
             newton: Default::default(),
             split_depth: 0,
             split_saves: Vec::new(),
+            split_wholes: Vec::new(),
             linear_iterations: 0,
             iteration_force_residual: Real::INFINITY,
             final_residual: Vec::new(),
@@ -412,7 +416,9 @@ impl Solver {
     /// formula) at a smaller step, whose equations a Newton iteration that stalled at h can
     /// meet. The self-contact barrier keeps the whole step's pair weights (stiffer for the
     /// halves, never softer), and the history the next whole step reads (the start guess's
-    /// previous velocities, BDF2's `x₋`) is the split step's start, one h back.
+    /// previous velocities, BDF2's `x₋`) is the split step's start, one h back. Where the
+    /// halves end further from solved than the whole step (a contact that a shorter step
+    /// must stop harder), the whole step's end stands.
     pub fn step(&mut self, model: &Model, state: &mut State) -> Result<StepReport> {
         let levels = match self.params.method {
             SolverMethod::NewtonPcg => self.params.split_unsolved,
@@ -446,6 +452,16 @@ impl Solver {
         if whole.force_residual <= self.params.force_tolerance {
             return Ok(whole);
         }
+        // the whole step's end, kept where the halves end further from solved
+        if self.split_wholes.len() <= depth {
+            self.split_wholes
+                .push((state.clone(), self.persistent_state()));
+        } else {
+            self.split_wholes[depth].0.clone_from(state);
+            let mut persistent = std::mem::take(&mut self.split_wholes[depth].1);
+            self.save_persistent_state(&mut persistent);
+            self.split_wholes[depth].1 = persistent;
+        }
         state.clone_from(&self.split_saves[depth].0);
         let persistent = self.split_saves[depth].1.clone();
         self.restore_persistent_state(persistent)
@@ -467,6 +483,25 @@ impl Solver {
         let mut timings = whole.timings;
         timings += first.timings;
         timings += second.timings;
+        let iterations = whole.iterations + first.iterations + second.iterations;
+        let linear_iterations =
+            whole.linear_iterations + first.linear_iterations + second.linear_iterations;
+        if first.force_residual.max(second.force_residual) > whole.force_residual {
+            // the halves ended further from solved (a jam that a shorter step must stop
+            // harder: the force m v/h it needs doubles): the whole step's end stands
+            state.clone_from(&self.split_wholes[depth].0);
+            let persistent = self.split_wholes[depth].1.clone();
+            self.restore_persistent_state(persistent)
+                .map_err(|e| Error::Diverged(format!("restoring a whole step's end: {e}")))?;
+            return Ok(StepReport {
+                iterations,
+                linear_iterations,
+                at_cap: true,
+                splits: 1 + first.splits + second.splits,
+                timings,
+                ..whole
+            });
+        }
         // (the inner levels save into their own buffers: this level's start is intact)
         let start = &self.split_saves[depth].0;
         state.time = start.time + h;
@@ -477,10 +512,8 @@ impl Solver {
             self.previous_positions.clone_from(&start.positions);
         }
         Ok(StepReport {
-            iterations: whole.iterations + first.iterations + second.iterations,
-            linear_iterations: whole.linear_iterations
-                + first.linear_iterations
-                + second.linear_iterations,
+            iterations,
+            linear_iterations,
             force_residual: first.force_residual.max(second.force_residual),
             mean_force_residual: 0.5 * (first.mean_force_residual + second.mean_force_residual),
             at_cap: whole.at_cap || first.at_cap || second.at_cap,

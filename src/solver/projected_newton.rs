@@ -900,6 +900,54 @@ mod tests {
         assert_eq!(solver.params.time_step, unsplit.params.time_step);
     }
 
+    /// One step of two ci layers over the ball, the upper one thrown down at `speed` [m/s]
+    /// onto the lower, under `newton-pcg` with `sets`: the solver, the report and the end state.
+    fn thrown_layer_step(speed: Real, sets: &[&str]) -> (Solver, StepReport, State) {
+        let (model, mut state, params) =
+            newton_scene("cloth-over-ball", &[&["layers=2"], sets].concat());
+        let split = model.membrane_offsets[1] as usize;
+        let upper = if state.positions[split].y > state.positions[0].y {
+            split..model.vertex_count()
+        } else {
+            0..split
+        };
+        for j in upper {
+            state.velocities[j] = Vec3::new(0.0, -speed, 0.0);
+        }
+        let mut solver = Solver::new(&model, params, &state);
+        let report = solver.step(&model, &mut state).unwrap();
+        (solver, report, state)
+    }
+
+    /// An unsolved step whose halves end further from solved keeps its whole step's end: a
+    /// layer thrown at 4 m/s onto another 1 cm below (beyond it within the step) must be
+    /// stopped in the step, by twice the force in a half step; with a cap of 3 Newton
+    /// iterations the whole step ends at ~4e2 weights and its halves further (before, the
+    /// halves' end was taken: the twisted tube of Fig. 9 at 32 × 20 then gained 24 J over
+    /// frames 54–58). Its quarters (one more level) and the halves of a 2 m/s throw end
+    /// closer than their whole step and are taken.
+    #[test]
+    fn a_split_keeps_the_whole_step_where_its_halves_end_further_from_solved() {
+        let cap = "solver.max_iterations=3";
+        let (_, whole, whole_end) = thrown_layer_step(4.0, &[cap, "solver.split_unsolved=0"]);
+        let (_, split, split_end) = thrown_layer_step(4.0, &[cap, "solver.split_unsolved=1"]);
+        assert!(whole.force_residual > 1e2, "{whole:?}");
+        assert!(split.splits >= 1 && split.at_cap, "{split:?}");
+        assert_eq!(split.force_residual, whole.force_residual, "{split:?}");
+        assert_eq!(split_end.positions, whole_end.positions);
+        assert_eq!(split_end.velocities, whole_end.velocities);
+        assert!(split.iterations > whole.iterations, "{split:?}");
+        // a level deeper the quarters end closer than the whole: they are taken
+        let (_, deeper, _) = thrown_layer_step(4.0, &[cap, "solver.split_unsolved=2"]);
+        assert!(deeper.force_residual < whole.force_residual, "{deeper:?}");
+        let (_, whole, _) = thrown_layer_step(2.0, &[cap, "solver.split_unsolved=0"]);
+        let (_, split, _) = thrown_layer_step(2.0, &[cap, "solver.split_unsolved=2"]);
+        assert!(
+            split.force_residual < whole.force_residual,
+            "{split:?} {whole:?}"
+        );
+    }
+
     /// A cloth squashed to 0.8 of its size springs back within one 1/60 s step, far from where
     /// the multigrid's system was assembled: where the lagged matrix slows the iteration it is
     /// assembled again, and the step is solved in 9 Newton iterations (with the first
