@@ -427,6 +427,16 @@ impl Solver {
         self.step_splitting(model, state, levels)
     }
 
+    /// Saves `state` and the persistent state as `saves[depth]`, into its buffers once there.
+    fn save_level(&self, saves: &mut Vec<(State, PersistentState)>, depth: usize, state: &State) {
+        if saves.len() <= depth {
+            saves.push((state.clone(), self.persistent_state()));
+        } else {
+            saves[depth].0.clone_from(state);
+            self.save_persistent_state(&mut saves[depth].1);
+        }
+    }
+
     /// [`Solver::step`] with at most `levels` halvings.
     fn step_splitting(
         &mut self,
@@ -439,29 +449,17 @@ impl Solver {
         }
         // the start, saved into this level's buffers
         let depth = self.split_depth;
-        if self.split_saves.len() <= depth {
-            self.split_saves
-                .push((state.clone(), self.persistent_state()));
-        } else {
-            self.split_saves[depth].0.clone_from(state);
-            let mut persistent = std::mem::take(&mut self.split_saves[depth].1);
-            self.save_persistent_state(&mut persistent);
-            self.split_saves[depth].1 = persistent;
-        }
+        let mut saves = std::mem::take(&mut self.split_saves);
+        self.save_level(&mut saves, depth, state);
+        self.split_saves = saves;
         let whole = self.take_step(model, state)?;
         if whole.force_residual <= self.params.force_tolerance {
             return Ok(whole);
         }
         // the whole step's end, kept where the halves end further from solved
-        if self.split_wholes.len() <= depth {
-            self.split_wholes
-                .push((state.clone(), self.persistent_state()));
-        } else {
-            self.split_wholes[depth].0.clone_from(state);
-            let mut persistent = std::mem::take(&mut self.split_wholes[depth].1);
-            self.save_persistent_state(&mut persistent);
-            self.split_wholes[depth].1 = persistent;
-        }
+        let mut wholes = std::mem::take(&mut self.split_wholes);
+        self.save_level(&mut wholes, depth, state);
+        self.split_wholes = wholes;
         state.clone_from(&self.split_saves[depth].0);
         let persistent = self.split_saves[depth].1.clone();
         self.restore_persistent_state(persistent)
