@@ -494,7 +494,7 @@ impl Solver {
             return Ok(StepReport {
                 iterations,
                 linear_iterations,
-                at_cap: true,
+                at_cap: whole.at_cap || first.at_cap || second.at_cap,
                 splits: 1 + first.splits + second.splits,
                 timings,
                 ..whole
