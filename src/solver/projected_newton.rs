@@ -901,8 +901,8 @@ mod tests {
     }
 
     /// One step of two ci layers over the ball, the upper one thrown down at `speed` [m/s]
-    /// onto the lower, under `newton-pcg` with `sets`: the solver, the report and the end state.
-    fn thrown_layer_step(speed: Real, sets: &[&str]) -> (Solver, StepReport, State) {
+    /// onto the lower, under `newton-pcg` with `sets`: the report and the end state.
+    fn thrown_layer_step(speed: Real, sets: &[&str]) -> (StepReport, State) {
         let (model, mut state, params) =
             newton_scene("cloth-over-ball", &[&["layers=2"], sets].concat());
         let split = model.membrane_offsets[1] as usize;
@@ -916,7 +916,7 @@ mod tests {
         }
         let mut solver = Solver::new(&model, params, &state);
         let report = solver.step(&model, &mut state).unwrap();
-        (solver, report, state)
+        (report, state)
     }
 
     /// An unsolved step whose halves end further from solved keeps its whole step's end: a
@@ -929,8 +929,8 @@ mod tests {
     #[test]
     fn a_split_keeps_the_whole_step_where_its_halves_end_further_from_solved() {
         let cap = "solver.max_iterations=3";
-        let (_, whole, whole_end) = thrown_layer_step(4.0, &[cap, "solver.split_unsolved=0"]);
-        let (_, split, split_end) = thrown_layer_step(4.0, &[cap, "solver.split_unsolved=1"]);
+        let (whole, whole_end) = thrown_layer_step(4.0, &[cap, "solver.split_unsolved=0"]);
+        let (split, split_end) = thrown_layer_step(4.0, &[cap, "solver.split_unsolved=1"]);
         assert!(whole.force_residual > 1e2, "{whole:?}");
         assert!(split.splits >= 1 && split.at_cap, "{split:?}");
         assert_eq!(split.force_residual, whole.force_residual, "{split:?}");
@@ -938,10 +938,10 @@ mod tests {
         assert_eq!(split_end.velocities, whole_end.velocities);
         assert!(split.iterations > whole.iterations, "{split:?}");
         // a level deeper the quarters end closer than the whole: they are taken
-        let (_, deeper, _) = thrown_layer_step(4.0, &[cap, "solver.split_unsolved=2"]);
+        let (deeper, _) = thrown_layer_step(4.0, &[cap, "solver.split_unsolved=2"]);
         assert!(deeper.force_residual < whole.force_residual, "{deeper:?}");
-        let (_, whole, _) = thrown_layer_step(2.0, &[cap, "solver.split_unsolved=0"]);
-        let (_, split, _) = thrown_layer_step(2.0, &[cap, "solver.split_unsolved=2"]);
+        let (whole, _) = thrown_layer_step(2.0, &[cap, "solver.split_unsolved=0"]);
+        let (split, _) = thrown_layer_step(2.0, &[cap, "solver.split_unsolved=2"]);
         assert!(
             split.force_residual < whole.force_residual,
             "{split:?} {whole:?}"
