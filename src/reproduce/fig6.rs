@@ -300,7 +300,61 @@ pub fn run(ctx: &Context) -> Result<Section> {
             ),
         ));
     }
+    // why the contrast sweep hardly moves the overhang: the rigidity is k_b ℓ_b², so its
+    // stiffest run is the default sweep at a 25× smaller k_b, between two of its runs
+    if let [default, contrast] = sweeps.as_slice() {
+        section.checks.push(rigidity_bracket(default, contrast));
+    }
     Ok(section)
+}
+
+/// The contrast sweep is the default sweep at the same rigidity `k_b ℓ_b²`: its stiffest run
+/// (k_b = 0.3 s₀ at ℓ_b = ξ, the rigidity of `k_b (ξ/ℓ_b)²` at the default ℓ_b) folds and hangs
+/// between the default sweep's two runs that bracket that k_b, the overhang to within the
+/// mesh's noise and the folds to within [`FOLD_NOISE`].
+fn rigidity_bracket(default: &Sweep, contrast: &Sweep) -> Check {
+    let stiffest = BENDING[BENDING.len() - 1];
+    let equivalent = stiffest * (THICKNESS / DEFAULT_BENDING_LENGTH).powi(2);
+    let claim = format!(
+        "{0}: the sweep is the default one at the same rigidity k_b ℓ_b² — its stiffest run \
+         (k_b = {stiffest} s₀, the rigidity of k_b = {equivalent:.4} s₀ at ℓ_b = {1:.0} mm) \
+         folds and hangs between the default sweep's runs that bracket that k_b (the overhang \
+         to within the noise of the mesh, the folds to within {2:.0} %), so its overhang \
+         moving by less than {3:.0} % is the convention's softness, not a missing effect",
+        contrast.label,
+        DEFAULT_BENDING_LENGTH * 1e3,
+        FOLD_NOISE * 1e2,
+        VISIBLE * 1e2
+    );
+    let Some(upper) = BENDING.iter().position(|&kb| kb >= equivalent).filter(|&i| i > 0) else {
+        return Check::undecided(claim, "no two runs of the default sweep bracket that k_b");
+    };
+    let lower = upper - 1;
+    let last = |values: &[Real]| values.last().copied().unwrap_or(Real::NAN);
+    let within = |value: Real, a: Real, b: Real, slack: Real| {
+        value >= a.min(b) - slack && value <= a.max(b) + slack
+    };
+    let (fold, hang) = (last(&contrast.folds), last(&contrast.hangs));
+    let (fold_a, fold_b) = (default.folds[lower], default.folds[upper]);
+    let (hang_a, hang_b) = (default.hangs[lower], default.hangs[upper]);
+    let hang_noise = (default.noise_hang - default.hangs[0]).abs();
+    let fold_noise = FOLD_NOISE * fold_a.abs().max(fold_b.abs());
+    let shown = within(fold, fold_a, fold_b, fold_noise) && within(hang, hang_a, hang_b, hang_noise);
+    Check::new(
+        claim,
+        shown,
+        format!(
+            "k_b = {stiffest} s₀ at ℓ_b = ξ: {fold:.2}°, {:.1} mm; the default sweep at k_b = {} \
+             and {} s₀: {fold_a:.2}° and {fold_b:.2}°, {:.1} mm and {:.1} mm (noise of the \
+             overhang {:.1} mm)",
+            hang * 1e3,
+            BENDING[lower],
+            BENDING[upper],
+            hang_a * 1e3,
+            hang_b * 1e3,
+            hang_noise * 1e3
+        ),
+    )
 }
 
 /// How far the last value fell below the first, as a fraction of the first (negative: it rose).
