@@ -30,7 +30,7 @@ use crate::solver::{Solver, SolverMethod};
 pub const INFO: Info = Info {
     id: "fig12",
     title: "Fig. 12: comparison with Wang & Yang 2016, with and without Chebyshev (and Anderson)",
-    estimate: ("1 min", "20 min"),
+    estimate: ("~3 min", "20 min"),
 };
 
 /// The paper's Lamé parameters [Pa] times ξ = 1.4 mm (module docs) [N/m].
