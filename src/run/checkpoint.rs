@@ -28,7 +28,8 @@
 //! its boxes are relative to (3 × f64), the frame budget (f64), pair count and per pair
 //! kind (u8), 4 vertices (u32), thickness, support, separation, friction, weight (f64),
 //! clearance and drift at clearance per pair (f64), drift per vertex (f64), certified
-//! positions (3 × f64 per vertex), `G` and the drift since it (f64).
+//! positions (3 × f64 per vertex), `G` and the drift since it (f64), and the inner barrier's
+//! continuation gap (f64; version 4).
 //!
 //! Reading never panics: a missing file, a wrong magic or version, a truncated or altered
 //! payload (checksum), impossible counts or non-finite positions are errors naming the file
@@ -47,7 +48,7 @@ use std::path::{Path, PathBuf};
 /// File name of the checkpoint inside an output directory.
 pub const CHECKPOINT_FILE_NAME: &str = "checkpoint.bin";
 /// The checkpoint format this program writes and reads.
-pub const FORMAT_VERSION: u32 = 3;
+pub const FORMAT_VERSION: u32 = 4;
 const MAGIC: &[u8; 8] = b"PERICKPT";
 const HEADER_LEN: usize = 8 + 4 + 8;
 
@@ -207,6 +208,7 @@ pub fn encode(c: &Checkpoint) -> Vec<u8> {
             p.vec3s(&s.safe);
             p.f64(s.global_slack);
             p.f64(s.drift_since_slack);
+            p.f64(s.inner_gap);
         }
     }
     let payload = p.0;
@@ -418,6 +420,7 @@ pub fn decode(bytes: &[u8]) -> std::result::Result<Checkpoint, String> {
                 safe: r.vec3s(n, "certified positions")?,
                 global_slack: r.f64("global slack")?,
                 drift_since_slack: r.f64("drift since slack")?,
+                inner_gap: r.f64("inner barrier gap")?,
                 pairs,
             })
         }
@@ -534,6 +537,7 @@ mod tests {
                     drift: vec![0.0, 1e-300, 3.0],
                     global_slack: Real::NEG_INFINITY,
                     drift_since_slack: 0.5,
+                    inner_gap: 0.005,
                 }),
             },
         }
@@ -563,8 +567,8 @@ mod tests {
             assert!(decode(&b).is_err(), "byte {i} altered");
         }
         // another format version (version 1 had one query mean for all membranes, version 2
-        // no previous velocities)
-        for version in [1u8, 2, 4] {
+        // no previous velocities, version 3 no inner barrier gap)
+        for version in [1u8, 2, 3, 5] {
             let mut other = bytes.clone();
             other[8] = version;
             assert!(decode(&other)

@@ -597,6 +597,11 @@ impl Solver {
                 contact.apply_friction(model, &state.positions, &self.predicted, &mut self.iterate);
             }
             report.clamped_vertices = contact.finish_step(model, &mut self.iterate);
+            // newton-pcg: the inner barrier stiffened for the next steps where a pair ended
+            // in its continuation (self_contact::newton)
+            if in_potential {
+                contact.adapt_inner_barrier(&self.iterate);
+            }
             report.contact_pairs = contact.active_pairs;
             report.candidate_pairs = contact.candidates().len();
         }

@@ -80,6 +80,9 @@ pub struct SelfContact {
     /// `G > 2 (since + max motion)` no pair can be within reach: the filters are skipped.
     global_slack: Real,
     drift_since_slack: Real,
+    /// `newton-pcg`'s inner barrier: where its Taylor continuation starts beyond ξ/2, as a
+    /// fraction of ξ ([`newton::INNER_GAP`], halved between steps where a pair ended in it).
+    inner_gap: Real,
     /// The pairs whose margin (`G`'s term) was within the cap at the last refresh of `G`, and
     /// the cap: while `2 (since + max motion)` stays below it no other pair can be within
     /// reach, so `pairs_within` scans only these (a cache: the same result as a full scan).
@@ -129,6 +132,9 @@ pub struct SelfContactState {
     pub global_slack: Real,
     /// See `global_slack`.
     pub drift_since_slack: Real,
+    /// `newton-pcg`'s inner barrier: where its Taylor continuation starts beyond ξ/2, as a
+    /// fraction of ξ (halved between steps under load: `newton::INNER_GAP`).
+    pub inner_gap: Real,
 }
 
 /// How many steps of predicted motion the query boxes cover.
@@ -294,6 +300,7 @@ impl SelfContact {
             reach_bound: vec![0.0; n],
             global_slack: Real::NEG_INFINITY,
             drift_since_slack: 0.0,
+            inner_gap: newton::INNER_GAP,
             close: None,
             time_step,
             slack,
@@ -330,6 +337,7 @@ impl SelfContact {
         out.drift.clone_from(&self.drift);
         out.global_slack = self.global_slack;
         out.drift_since_slack = self.drift_since_slack;
+        out.inner_gap = self.inner_gap;
     }
 
     /// Continues from a saved [`SelfContactState`] of the same model; refuses (keeping the
@@ -373,6 +381,14 @@ impl SelfContact {
                 p.vertices
             ));
         }
+        if !(s.inner_gap >= newton::MIN_INNER_GAP && s.inner_gap <= newton::INNER_GAP) {
+            return Err(format!(
+                "self-contact inner barrier gap {} ξ, outside [{}, {}] ξ",
+                s.inner_gap,
+                newton::MIN_INNER_GAP,
+                newton::INNER_GAP
+            ));
+        }
         self.boxes = s.boxes;
         self.query_mean = s.query_mean;
         self.frame_budget = s.frame_budget;
@@ -386,6 +402,7 @@ impl SelfContact {
         self.global_slack = s.global_slack;
         self.close = None;
         self.drift_since_slack = s.drift_since_slack;
+        self.inner_gap = s.inner_gap;
         Ok(())
     }
 

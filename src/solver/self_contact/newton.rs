@@ -15,7 +15,12 @@
 //!   expansion below 0.51 ξ (finite for a pair that is already closer). The continuation
 //!   starts that close to the singularity because below it the push only grows linearly: from
 //!   0.55 ξ the twisted tube's load drove pairs to 0.29 ξ (0.92 mm of ξ = 3.2 mm, pairs
-//!   170–485 mm apart at rest); from 0.51 ξ its closest pair stays at 0.50 ξ.
+//!   170–485 mm apart at rest); from 0.51 ξ its closest pair stays at 0.50 ξ. Between steps
+//!   the continuation adapts to the load as IPC's κ does ([`SelfContact::adapt_inner_barrier`]):
+//!   where a pair ends a step inside it, its gap beyond ξ/2 halves for the steps that follow
+//!   (from [`INNER_GAP`] down to [`MIN_INNER_GAP`], carried in the checkpoint), since under a
+//!   load that grows over many steps (the tube's twist) the fixed 0.51 ξ let the closest pair
+//!   creep to 0.487 ξ.
 //! - Gradient `κ Ψ_N′(d) c_k n` at vertex k of the pair (`∂d/∂y_k = c_k n`); Hessian its
 //!   Gauss–Newton part `κ Ψ″(d) (c n)(c n)ᵀ` (PSD; without the term `κ Ψ′ ∇²d`) in the
 //!   preconditioner's diagonal blocks and, under `solver.contact.exact_hessian = false`, in
@@ -223,13 +228,18 @@ fn mollified_energy(p: &ContactPair, y: &[Vec3], rest: &[Vec3], psi: Real) -> Re
     Mollifier::at(p, &p.gather(y), rest).map_or(psi, |m| m.value * psi)
 }
 
-/// Where `Ψ_N`'s inner barrier is singular, and where its Taylor continuation starts, as
-/// fractions of ξ (module docs).
+/// Where `Ψ_N`'s inner barrier is singular, as a fraction of ξ (module docs).
 const INNER_SINGULAR: Real = 0.5;
-const INNER_TAYLOR: Real = 0.51;
+/// Where its Taylor continuation starts at first, beyond the singularity, as a fraction of ξ
+/// (at 0.51 ξ; module docs).
+pub const INNER_GAP: Real = 0.01;
+/// The closest the continuation may move to the singularity (five halvings of
+/// [`INNER_GAP`]: a push at the continuation 32 times the first's, its stiffness 1024 times).
+pub const MIN_INNER_GAP: Real = INNER_GAP / 32.0;
 
-/// `(Ψ_N, Ψ_N′, Ψ_N″)` at distance `d` (module docs).
-pub fn newton_pair_terms(b: &Barrier, d: Real) -> (Real, Real, Real) {
+/// `(Ψ_N, Ψ_N′, Ψ_N″)` at distance `d`, the inner barrier continued below `(½ + gap) ξ`
+/// (module docs).
+pub fn newton_pair_terms(b: &Barrier, d: Real, gap: Real) -> (Real, Real, Real) {
     let mut terms = if d >= b.reach() {
         (0.0, 0.0, 0.0)
     } else {
@@ -239,7 +249,7 @@ pub fn newton_pair_terms(b: &Barrier, d: Real) -> (Real, Real, Real) {
     if d < xi {
         let support = (1.0 - INNER_SINGULAR) * xi;
         let c = b.max_derivative() / -log_barrier_derivative(0.5 * support, support);
-        let g_min = (INNER_TAYLOR - INNER_SINGULAR) * xi;
+        let g_min = gap * xi;
         let g = d - INNER_SINGULAR * xi;
         let (e, d1, d2) = if g > g_min {
             (
@@ -552,7 +562,7 @@ impl SelfContact {
         let clock = Instant::now();
         self.ensure_boxes(model, y);
         let near = self.pairs_within(y, |p| p.barrier.reach(), false);
-        let (pairs, rest) = (&self.pairs, &model.rest_positions);
+        let (pairs, rest, gap) = (&self.pairs, &model.rest_positions, self.inner_gap);
         let exact = self.params.exact_hessian;
         // (the pair, its geometry and curvature, m κ Ψ′, m κ Ψ″, m κ Ψ, the mollified pair)
         type Term = (
@@ -577,7 +587,7 @@ impl SelfContact {
                     return None;
                 }
                 let k = kappa(model, &p);
-                let (energy, first, second) = newton_pair_terms(&p.barrier, g.distance);
+                let (energy, first, second) = newton_pair_terms(&p.barrier, g.distance, gap);
                 let (energy, first, second) = (k * energy, k * first, k * second);
                 let g = (g, curvature);
                 Some(match Mollifier::at(&p, &p.gather(y), rest) {
@@ -652,13 +662,13 @@ impl SelfContact {
             return None;
         }
         let clock = Instant::now();
-        let (pairs, rest) = (&self.pairs, &model.rest_positions);
+        let (pairs, rest, gap) = (&self.pairs, &model.rest_positions, self.inner_gap);
         let terms: Vec<(Real, Real)> = near
             .par_iter()
             .map(|&i| {
                 let p = &pairs[i as usize];
                 let d = p.distance(y);
-                let psi = kappa(model, p) * newton_pair_terms(&p.barrier, d).0;
+                let psi = kappa(model, p) * newton_pair_terms(&p.barrier, d, gap).0;
                 (d, mollified_energy(p, y, rest, psi))
             })
             .collect();
@@ -680,6 +690,29 @@ impl SelfContact {
         }
     }
 
+    /// Between steps, the inner barrier's stiffness adapts to the load (issue #14 item 2, as
+    /// IPC's κ does): where a pair within reach ends the step `y` inside the continuation,
+    /// closer than `(½ + gap) ξ`, the continuation moves halfway to the singularity for the
+    /// steps that follow (its push there doubles), down to [`MIN_INNER_GAP`]. Returns whether
+    /// it moved.
+    pub fn adapt_inner_barrier(&mut self, y: &[Vec3]) -> bool {
+        if self.inner_gap <= MIN_INNER_GAP {
+            return false;
+        }
+        let gap = self.inner_gap;
+        let edge = |p: &ContactPair| (INNER_SINGULAR + gap) * p.barrier.thickness;
+        let near = self.pairs_within(y, edge, false);
+        let pairs = &self.pairs;
+        let inside = near.par_iter().any(|&i| {
+            let p = &pairs[i as usize];
+            p.distance(y) < edge(p)
+        });
+        if inside {
+            self.inner_gap = (0.5 * gap).max(MIN_INNER_GAP);
+        }
+        inside
+    }
+
     /// The barrier's energy at `y` as an energy [J]: `Σ κ_p Ψ(d_p) / h²` over the pairs within
     /// reach (`Ψ_N` where the barrier is `newton-pcg`'s potential, the local step's `Ψ`
     /// otherwise; `κ_p Ψ` is a term of the step's potential `G = ½ m ‖y − ỹ‖² + h² E + Σ κ Ψ`,
@@ -697,6 +730,7 @@ impl SelfContact {
     }
 
     fn barrier_energy_over(&self, model: &Model, y: &[Vec3], newton: bool) -> Real {
+        let gap = self.inner_gap;
         let energies: Vec<Real> = self
             .pairs
             .par_iter()
@@ -706,7 +740,7 @@ impl SelfContact {
                     return 0.0;
                 }
                 if newton {
-                    let psi = kappa(model, p) * newton_pair_terms(&p.barrier, d).0;
+                    let psi = kappa(model, p) * newton_pair_terms(&p.barrier, d, gap).0;
                     mollified_energy(p, y, &model.rest_positions, psi)
                 } else {
                     kappa(model, p) * p.barrier.pair_energy(d)
@@ -732,10 +766,10 @@ mod tests {
         let mut last = Real::INFINITY;
         for k in 0..400 {
             let d = 0.52 * xi + (k as Real) * 0.0125 * xi; // 0.52ξ … past the reach
-            let (e, d1, d2) = newton_pair_terms(&b, d);
+            let (e, d1, d2) = newton_pair_terms(&b, d, INNER_GAP);
             let h = 1e-10;
-            let (ep, d1p, _) = newton_pair_terms(&b, d + h);
-            let (em, d1m, _) = newton_pair_terms(&b, d - h);
+            let (ep, d1p, _) = newton_pair_terms(&b, d + h, INNER_GAP);
+            let (em, d1m, _) = newton_pair_terms(&b, d - h, INNER_GAP);
             let scale = d1.abs().max(b.max_derivative() * 1e-3);
             assert!(
                 ((ep - em) / (2.0 * h) - d1).abs() < 1e-4 * scale,
@@ -753,9 +787,9 @@ mod tests {
             }
         }
         // the inner barrier: far stronger than Ψ's bounded push near ξ/2, finite below it
-        let near = newton_pair_terms(&b, 0.56 * xi).1;
+        let near = newton_pair_terms(&b, 0.56 * xi, INNER_GAP).1;
         assert!(near < -5.0 * b.max_derivative(), "{near}");
-        assert!(newton_pair_terms(&b, 0.3 * xi).0.is_finite());
+        assert!(newton_pair_terms(&b, 0.3 * xi, INNER_GAP).0.is_finite());
     }
 
     /// `(sin f₀a, cos f₁a, sin f₂a)` at `a = k + offset` for vertex k: a deterministic direction.
@@ -1072,5 +1106,41 @@ mod tests {
                 assert!(quadratic(product, &v) >= 0.0);
             }
         }
+    }
+
+    /// Issue #14 item 2: the inner barrier stiffens between steps where a pair ends inside its
+    /// continuation, halving the continuation's gap until the pair is beyond it, never below
+    /// the floor, and not for a pair that stays clear of it.
+    #[test]
+    fn the_inner_barrier_stiffens_where_a_pair_ends_inside_its_continuation() {
+        let (model, mut contact, mut y) = sheets();
+        let (n, xi) = (y.len() / 2, model.membranes[0].thickness);
+        let flat = |y: &mut [Vec3], height: Real| y[n..].iter_mut().for_each(|p| p.y = height);
+        flat(&mut y, 0.6 * xi);
+        contact.begin_step(&model, &y, &y);
+        assert!(!contact.adapt_inner_barrier(&y), "a pair at 0.6 ξ");
+        assert_eq!(contact.inner_gap, INNER_GAP);
+        // at 0.503 ξ: inside (½ + 0.01) ξ and (½ + 0.005) ξ, beyond (½ + 0.0025) ξ
+        flat(&mut y, 0.503 * xi);
+        contact.begin_step(&model, &y, &y);
+        assert!(contact.adapt_inner_barrier(&y));
+        assert!(contact.adapt_inner_barrier(&y));
+        assert!(!contact.adapt_inner_barrier(&y));
+        assert_eq!(contact.inner_gap, INNER_GAP / 4.0);
+        // the stiffer barrier pushes harder there, and its terms stay consistent
+        let b = contact.pairs[0].barrier;
+        let push = |gap| -newton_pair_terms(&b, 0.503 * xi, gap).1;
+        assert!(push(INNER_GAP / 4.0) > 1.5 * push(INNER_GAP));
+        // a pair at the singularity: the gap halves down to its floor and stops there
+        flat(&mut y, 0.5 * xi);
+        contact.begin_step(&model, &y, &y);
+        let mut halvings = 0;
+        while contact.adapt_inner_barrier(&y) {
+            halvings += 1;
+            assert!(halvings <= 5, "the floor holds");
+        }
+        assert_eq!(contact.inner_gap, MIN_INNER_GAP);
+        // the gap is carried by the persistent state
+        assert_eq!(contact.persistent_state().inner_gap, MIN_INNER_GAP);
     }
 }
