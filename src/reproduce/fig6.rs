@@ -25,7 +25,7 @@ use crate::render::sheet::Tile;
 pub const INFO: Info = Info {
     id: "fig6",
     title: "Fig. 6 — bending stiffness sweep (cloth on a table)",
-    estimate: ("~5 min", "~1 h"),
+    estimate: ("~4 min", "~1 h"),
 };
 
 /// k_b / s₀ of Table 1.

@@ -18,7 +18,7 @@ pub const INFO: Info = Info {
     title: "Fig. 9 — twisting cylinder (thickness, massive self-contact)",
     // quick: 298 s on 2 threads (session 18; in session 14 the tube jammed late in the run,
     // more than 20 min)
-    estimate: ("~8 min", "hours"),
+    estimate: ("~5 min", "hours"),
 };
 
 /// ξ of Table 1 [m].

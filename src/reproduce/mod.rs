@@ -12,7 +12,7 @@
 //! Fig. 12 (`fig12`) compares the solver methods of `solver::method`; the reference solution
 //! of the relative error of Fig. 4 and 5 is [`reference::reference_potential`] (Newton).
 //!
-//! Sizes: [`Scale::Quick`] (the whole list in about 17 minutes on two cores), [`Scale::Full`]
+//! Sizes: [`Scale::Quick`] (the whole list in about 12 minutes on two cores), [`Scale::Full`]
 //! (the scenes' default quality, hours), [`Scale::Tiny`] (seconds; for the tests).
 //!
 //! The library prints nothing: progress goes to the context's [`Progress`].
@@ -58,7 +58,7 @@ experiments! {
 pub enum Scale {
     /// Seconds in all: the tests' size (numbers too coarse to show much).
     Tiny,
-    /// `--quick`: about 17 minutes in all on two cores (release build).
+    /// `--quick`: about 12 minutes in all on two cores (release build).
     Quick,
     /// The scenes' default quality and longer runs: hours.
     Full,

@@ -112,7 +112,7 @@ enum Command {
     ///
     /// Each experiment (Fig. 3, 4, 5, 6, 7, 9, 10 and a performance table of every built-in
     /// scene) is set beside the paper's claim, with whether our data shows it (decided from the
-    /// data). --quick: about 17 minutes on two cores; without it: hours. --only picks
+    /// data). --quick: about 12 minutes on two cores; without it: hours. --only picks
     /// experiments (--list shows them).
     Reproduce(reproduce::ReproduceArgs),
     /// Replay CCD benchmark query files through Additive CCD (minimum separation 0).

@@ -13,7 +13,7 @@ pub struct ReproduceArgs {
     /// their data (CSV, JSON).
     #[arg(long, value_name = "DIR", required_unless_present = "list")]
     out: Option<PathBuf>,
-    /// Small meshes and short runs: all experiments in about 17 minutes on two cores
+    /// Small meshes and short runs: all experiments in about 12 minutes on two cores
     /// (release build). Without it the scenes run at their default quality: hours.
     #[arg(long)]
     quick: bool,
@@ -135,7 +135,7 @@ pub fn run(args: ReproduceArgs) -> Result<(), String> {
         if scale == Scale::Full {
             println!(
                 "full size: the scenes at their default quality; this takes HOURS on two \
-                 cores (use --quick for a run of about 17 minutes). Expected per experiment:"
+                 cores (use --quick for a run of about 12 minutes). Expected per experiment:"
             );
             for e in &selected {
                 println!("  {:<7} {}", e.info.id, e.info.estimate.1);
