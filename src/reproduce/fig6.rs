@@ -76,6 +76,13 @@ struct Sweep {
     noise_hang: Real,
 }
 
+impl Sweep {
+    /// The overhang's noise: what another jitter of the same cloth's mesh changes at k_b = 0.
+    fn hang_noise(&self) -> Real {
+        (self.noise_hang - self.hangs[0]).abs()
+    }
+}
+
 /// Runs it.
 pub fn run(ctx: &Context) -> Result<Section> {
     // quick: 2 s, where the drape has settled to ~1 mJ of kinetic energy (at 1 s it still
@@ -276,9 +283,8 @@ pub fn run(ctx: &Context) -> Result<Section> {
                 -fold_change * 1e2
             ),
         ));
-        // the overhang's noise: what another jitter of the same cloth's mesh changes at k_b = 0
         let scale = s.hangs.iter().fold(0.0 as Real, |m, v| m.max(v.abs()));
-        let noise = (s.noise_hang - s.hangs[0]).abs();
+        let noise = s.hang_noise();
         section.checks.push(Check::new(
             format!(
                 "{}: a stiffer k_b resists draping (the overhang hangs less far down, to within \
@@ -337,7 +343,7 @@ fn rigidity_bracket(default: &Sweep, contrast: &Sweep) -> Check {
     let (fold, hang) = (last(&contrast.folds), last(&contrast.hangs));
     let (fold_a, fold_b) = (default.folds[lower], default.folds[upper]);
     let (hang_a, hang_b) = (default.hangs[lower], default.hangs[upper]);
-    let hang_noise = (default.noise_hang - default.hangs[0]).abs();
+    let hang_noise = default.hang_noise();
     let fold_noise = FOLD_NOISE * fold_a.abs().max(fold_b.abs());
     let shown = within(fold, fold_a, fold_b, fold_noise) && within(hang, hang_a, hang_b, hang_noise);
     Check::new(

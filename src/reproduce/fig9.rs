@@ -16,8 +16,8 @@ use crate::render::sheet::pick_evenly;
 pub const INFO: Info = Info {
     id: "fig9",
     title: "Fig. 9 — twisting cylinder (thickness, massive self-contact)",
-    // quick: 298 s on 2 threads (session 18; in session 14 the tube jammed late in the run,
-    // more than 20 min)
+    // quick: 270 s on 2 threads (session 30; 298 s in session 18; in session 14 the tube
+    // jammed late in the run, more than 20 min)
     estimate: ("~5 min", "hours"),
 };
 

@@ -268,6 +268,14 @@ struct WangYangScratch {
     diagonal: Vec<Vec3>,
 }
 
+/// Which of a split level's saves ([`Solver::step`]): the level's start, or the end of its
+/// whole step that ended unsolved.
+#[derive(Clone, Copy)]
+enum SplitSave {
+    Start,
+    WholeEnd,
+}
+
 /// Scratch buffers and settings; the [`Model`] is only read.
 pub struct Solver {
     /// Settings.
@@ -427,13 +435,37 @@ impl Solver {
         self.step_splitting(model, state, levels)
     }
 
-    /// Saves `state` and the persistent state as `saves[depth]`, into its buffers once there.
-    fn save_level(&self, saves: &mut Vec<(State, PersistentState)>, depth: usize, state: &State) {
+    /// Saves `state` and the persistent state as split level `depth`'s `kind`, into its
+    /// buffers once there.
+    fn save_level(&mut self, kind: SplitSave, depth: usize, state: &State) {
+        let mut saves = std::mem::take(self.split_buffers(kind));
         if saves.len() <= depth {
             saves.push((state.clone(), self.persistent_state()));
         } else {
             saves[depth].0.clone_from(state);
             self.save_persistent_state(&mut saves[depth].1);
+        }
+        *self.split_buffers(kind) = saves;
+    }
+
+    /// Puts `state` and the solver back to split level `depth`'s saved `kind`.
+    fn restore_level(&mut self, kind: SplitSave, depth: usize, state: &mut State) -> Result<()> {
+        let (saved, persistent) = &self.split_buffers(kind)[depth];
+        state.clone_from(saved);
+        let persistent = persistent.clone();
+        self.restore_persistent_state(persistent).map_err(|e| {
+            let what = match kind {
+                SplitSave::Start => "a split step's start",
+                SplitSave::WholeEnd => "a whole step's end",
+            };
+            Error::Diverged(format!("restoring {what}: {e}"))
+        })
+    }
+
+    fn split_buffers(&mut self, kind: SplitSave) -> &mut Vec<(State, PersistentState)> {
+        match kind {
+            SplitSave::Start => &mut self.split_saves,
+            SplitSave::WholeEnd => &mut self.split_wholes,
         }
     }
 
@@ -449,21 +481,14 @@ impl Solver {
         }
         // the start, saved into this level's buffers
         let depth = self.split_depth;
-        let mut saves = std::mem::take(&mut self.split_saves);
-        self.save_level(&mut saves, depth, state);
-        self.split_saves = saves;
+        self.save_level(SplitSave::Start, depth, state);
         let whole = self.take_step(model, state)?;
         if whole.force_residual <= self.params.force_tolerance {
             return Ok(whole);
         }
         // the whole step's end, kept where the halves end further from solved
-        let mut wholes = std::mem::take(&mut self.split_wholes);
-        self.save_level(&mut wholes, depth, state);
-        self.split_wholes = wholes;
-        state.clone_from(&self.split_saves[depth].0);
-        let persistent = self.split_saves[depth].1.clone();
-        self.restore_persistent_state(persistent)
-            .map_err(|e| Error::Diverged(format!("restoring a split step's start: {e}")))?;
+        self.save_level(SplitSave::WholeEnd, depth, state);
+        self.restore_level(SplitSave::Start, depth, state)?;
         let h = self.params.time_step;
         // BDF2's halves start from its first-step formula (its history is one h back)
         self.previous_positions.clear();
@@ -487,10 +512,7 @@ impl Solver {
         if first.force_residual.max(second.force_residual) > whole.force_residual {
             // the halves ended further from solved (a jam that a shorter step must stop
             // harder: the force m v/h it needs doubles): the whole step's end stands
-            state.clone_from(&self.split_wholes[depth].0);
-            let persistent = self.split_wholes[depth].1.clone();
-            self.restore_persistent_state(persistent)
-                .map_err(|e| Error::Diverged(format!("restoring a whole step's end: {e}")))?;
+            self.restore_level(SplitSave::WholeEnd, depth, state)?;
             return Ok(StepReport {
                 iterations,
                 linear_iterations,
