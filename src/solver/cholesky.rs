@@ -2,8 +2,8 @@
 //! assembled system `A = M + ĥ² H` ([`super::assembly`]) plus the iterate's diagonal obstacle
 //! and self-contact blocks, as CG's preconditioner `B = (L Lᵀ)⁻¹`.
 //!
-//! The pattern is the assembly's, fixed per model: its symbolic analysis (an approximate
-//! minimum degree ordering and the supernodal structure, faer) is done once, and each set-up
+//! The pattern is the assembly's, fixed per model: its symbolic analysis (a fill-reducing
+//! ordering, [`super::ordering`], and the supernodal structure, faer) is done once, and each set-up
 //! of the step's system (where multigrid would set up its hierarchy) is one numeric
 //! factorization into the same buffers. In the step that sets it up, CG's product is that same
 //! assembled matrix with the iterate's obstacle blocks and self-contact terms, so where these
@@ -14,9 +14,11 @@
 //! bits on any thread count.
 
 use super::assembly::BlockCsr;
+use super::ordering::nested_dissection;
 use crate::math::{Real, Sym3, Vec3};
 use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::linalg::cholesky::llt::factor::{LltParams, LltRegularization};
+use faer::perm::PermRef;
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, LltRef, SymbolicCholesky, SymmetricOrdering,
 };
@@ -29,6 +31,15 @@ type Scalar = f32;
 /// One thread: the same bits on any thread count (two threads factorized 8.0 → 9.0 ms
 /// and solved no faster on drop2500's 7,500 unknowns).
 const PAR: Par = Par::Seq;
+
+/// Which fill-reducing ordering a factor was built on ([`SparseCholesky::new`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ordering {
+    /// faer's approximate minimum degree on the scalar pattern.
+    Amd,
+    /// METIS's nested dissection of the block graph ([`nested_dissection`]).
+    NestedDissection,
+}
 
 /// The factor of one assembled pattern (module docs).
 pub struct SparseCholesky {
@@ -43,6 +54,8 @@ pub struct SparseCholesky {
     /// `(0,1)`, `(1,1)`, `(0,2)`, `(1,2)`, `(2,2)`).
     diagonal: Vec<[u32; 6]>,
     symbolic: SymbolicCholesky<usize>,
+    /// The fill-reducing ordering the factor was built on.
+    pub ordering: Ordering,
     factor: Vec<Scalar>,
     /// Whether `factor` holds a factorization (false after one met a non-positive pivot).
     pub valid: bool,
@@ -51,7 +64,9 @@ pub struct SparseCholesky {
 }
 
 impl SparseCholesky {
-    /// The symbolic analysis of `matrix`'s pattern; `None` if faer refuses it (out of memory).
+    /// The symbolic analysis of `matrix`'s pattern under AMD and under the block graph's
+    /// nested dissection, keeping the one whose factor has fewer nonzeros; `None` if faer
+    /// refuses both (out of memory).
     pub fn new(matrix: &BlockCsr) -> Option<SparseCholesky> {
         let rows = matrix.rows();
         let n = 3 * rows;
@@ -79,13 +94,28 @@ impl SparseCholesky {
             }
         }
         let pattern = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
-        let symbolic = factorize_symbolic_cholesky(
-            pattern,
-            Side::Upper,
-            SymmetricOrdering::Amd,
-            Default::default(),
-        )
-        .ok()?;
+        let analyse = |ordering: SymmetricOrdering<'_, usize>| {
+            factorize_symbolic_cholesky(pattern, Side::Upper, ordering, Default::default()).ok()
+        };
+        // the ordering that fills less: AMD, or the block graph's nested dissection with each
+        // vertex's three unknowns kept together ([`super::ordering`])
+        let amd = analyse(SymmetricOrdering::Amd);
+        let dissected = nested_dissection(matrix).and_then(|order| {
+            let forward: Vec<usize> = order.iter().flat_map(|&v| 3 * v..3 * v + 3).collect();
+            let mut inverse = vec![0; n];
+            for (k, &j) in forward.iter().enumerate() {
+                inverse[j] = k;
+            }
+            analyse(SymmetricOrdering::Custom(PermRef::new_checked(
+                &forward, &inverse, n,
+            )))
+        });
+        let (symbolic, ordering) = match (amd, dissected) {
+            (Some(a), Some(d)) if d.len_val() < a.len_val() => (d, Ordering::NestedDissection),
+            (Some(a), _) => (a, Ordering::Amd),
+            (None, Some(d)) => (d, Ordering::NestedDissection),
+            (None, None) => return None,
+        };
         let params = Spec::<LltParams, Scalar>::default();
         let scratch = MemBuffer::try_new(StackReq::any_of(&[
             symbolic.factorize_numeric_llt_scratch::<Scalar>(PAR, params),
@@ -100,6 +130,7 @@ impl SparseCholesky {
             source,
             diagonal,
             symbolic,
+            ordering,
             valid: false,
             scratch,
             rhs: vec![0.0; n],
@@ -173,7 +204,33 @@ mod tests {
                     .collect()
             })
             .collect();
-        let mut m = BlockCsr::from_rows(&pattern);
+        random_spd(&pattern)
+    }
+
+    /// A `width × length` strip whose vertices couple within two rings (as peridynamic bonds
+    /// do), wrapped along its length like the skirt's annulus.
+    fn strip_matrix(width: usize, length: usize) -> BlockCsr {
+        let pattern: Vec<Vec<u32>> = (0..width * length)
+            .map(|v| {
+                let (i, j) = ((v % width) as isize, (v / width) as isize);
+                let mut row: Vec<u32> = (-2..=2isize)
+                    .flat_map(|di| (-2..=2isize).map(move |dj| (i + di, j + dj)))
+                    .filter(|&(a, _)| (0..width as isize).contains(&a))
+                    .map(|(a, b)| (a + b.rem_euclid(length as isize) * width as isize) as u32)
+                    .collect();
+                row.sort();
+                row.dedup();
+                row
+            })
+            .collect();
+        random_spd(&pattern)
+    }
+
+    /// A random symmetric block matrix on a symmetric `pattern`, its diagonal blocks large
+    /// enough to make it positive definite.
+    fn random_spd(pattern: &[Vec<u32>]) -> BlockCsr {
+        let rows = pattern.len();
+        let mut m = BlockCsr::from_rows(pattern);
         let mut seed = 7u64;
         let mut next = || {
             seed = seed
@@ -197,7 +254,8 @@ mod tests {
                 }
             }
             let s = Mat3::from_cols_array(&std::array::from_fn(|_| next()));
-            m.values[m.diagonal[r]] = Mat3::IDENTITY * 8.0 + s + s.transpose();
+            let width = m.row_columns(r).len() as Real;
+            m.values[m.diagonal[r]] = Mat3::IDENTITY * 4.0 * width + s + s.transpose();
         }
         m
     }
@@ -229,6 +287,37 @@ mod tests {
         let size = x.iter().map(|x| x.length()).fold(0.0, Real::max);
         for (s, x) in solved.iter().zip(&x) {
             assert!((*s - *x).length() < 1e-5 * size, "{s} vs {x}");
+        }
+    }
+
+    /// On a long wrapped strip the nested dissection fills less than AMD, the factor takes it,
+    /// and its solve is that of the unpermuted system.
+    #[test]
+    fn a_strip_is_factored_on_its_nested_dissection() {
+        let m = strip_matrix(12, 150);
+        let rows = m.rows();
+        let chol = SparseCholesky::new(&m).unwrap();
+        assert_eq!(chol.ordering, Ordering::NestedDissection);
+        let n = 3 * rows;
+        let amd = factorize_symbolic_cholesky(
+            SymbolicSparseColMatRef::new_checked(n, n, &chol.col_ptr, None, &chol.row_idx),
+            Side::Upper,
+            SymmetricOrdering::Amd,
+            Default::default(),
+        )
+        .unwrap();
+        assert!(chol.symbolic.len_val() < amd.len_val());
+        let mut chol = chol;
+        assert!(chol.factorize(&m, |_| Sym3::ZERO));
+        let x: Vec<Vec3> = (0..rows)
+            .map(|i| Vec3::new((i as Real * 0.3).cos(), 1.0, (i as Real).sin()))
+            .collect();
+        let mut b = vec![Vec3::ZERO; rows];
+        m.multiply(&x, &mut b);
+        let mut solved = vec![Vec3::ZERO; rows];
+        chol.solve(&b, &mut solved);
+        for (s, x) in solved.iter().zip(&x) {
+            assert!((*s - *x).length() < 1e-5 * 2.0, "{s} vs {x}");
         }
     }
 

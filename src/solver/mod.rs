@@ -36,6 +36,7 @@ pub mod method;
 pub mod multigrid;
 mod newton;
 mod obstacle_barrier;
+pub mod ordering;
 mod persistent;
 mod projected_newton;
 pub mod residual;
