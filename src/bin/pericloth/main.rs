@@ -153,12 +153,13 @@ enum Command {
     /// split into global step, broad phase, CCD, local step and the rest, with iterations per
     /// step, contact pairs and the thread count (--json: one JSON object per thread count).
     Bench {
-        /// Vertex counts (square grids) to measure.
-        #[arg(long, value_delimiter = ',', default_values_t = vec![14_400, 40_000])]
+        /// Vertex counts (square grids) to measure: `--vertices 3600,14400` or
+        /// `--vertices 3600 14400`.
+        #[arg(long, value_delimiter = ',', num_args = 1.., default_values_t = vec![14_400, 40_000])]
         vertices: Vec<usize>,
         /// Thread counts to measure (default: 1,2 for the iteration benchmark, all cores for
-        /// --scene).
-        #[arg(long, value_delimiter = ',')]
+        /// --scene): `--threads 1,2` or `--threads 1 2`.
+        #[arg(long, value_delimiter = ',', num_args = 1..)]
         threads: Option<Vec<usize>>,
         /// Global iterations timed per measurement.
         #[arg(long, default_value_t = 200)]
