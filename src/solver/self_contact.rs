@@ -102,6 +102,8 @@ pub struct SelfContact {
     pub timings: StepTimings,
     /// Pairs within reach after the last local step.
     pub active_pairs: usize,
+    /// `newton_barrier`'s per-pair terms (a buffer kept across iterations).
+    barrier_terms: newton::BarrierTerms,
     /// Whether the last local step's descent moved any vertex.
     pub descent_moved: bool,
 }
@@ -309,6 +311,7 @@ impl SelfContact {
             descent: DescentScratch::default(),
             timings: StepTimings::default(),
             active_pairs: 0,
+            barrier_terms: Default::default(),
             descent_moved: false,
         })
     }

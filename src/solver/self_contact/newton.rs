@@ -87,6 +87,7 @@ use crate::math::{Real, Sym3, Vec3};
 use crate::model::Model;
 use crate::solver::obstacle_barrier::{friction_profile, STATIC_SPEED};
 use rayon::prelude::*;
+use std::sync::Mutex;
 use std::time::Instant;
 
 /// The pairs within their barrier's reach at an iterate and their terms (module docs).
@@ -108,6 +109,41 @@ pub struct ContactBarrier {
     pub exact_product: bool,
     /// `Σ m_p κ_p Ψ(d_p)`.
     pub energy: Real,
+    /// The exact product's per-pair terms (a buffer kept across products).
+    product_terms: ProductTerms,
+}
+
+/// [`ContactBarrier`]'s buffer of per-pair product terms, behind a lock for the products that
+/// take `&self` (uncontended: one product at a time); a clone starts empty (scratch).
+#[derive(Debug, Default)]
+struct ProductTerms(Mutex<Vec<[Vec3; 4]>>);
+
+impl Clone for ProductTerms {
+    fn clone(&self) -> Self {
+        ProductTerms::default()
+    }
+}
+
+/// One pair's terms in [`SelfContact::newton_barrier`]: the pair, its geometry and curvature,
+/// `m κ Ψ′`, `m κ Ψ″`, `m κ Ψ` and the mollified pair (None: beyond its reach).
+type BarrierTerm = Option<(
+    ContactPair,
+    (PairGeometry, Option<DistanceCurvature>),
+    Real,
+    Real,
+    Real,
+    Option<MollifiedPair>,
+)>;
+
+/// [`SelfContact::newton_barrier`]'s buffer of [`BarrierTerm`]s, kept across iterations; a
+/// clone starts empty (its contents are scratch).
+#[derive(Debug, Default)]
+pub(super) struct BarrierTerms(Vec<BarrierTerm>);
+
+impl Clone for BarrierTerms {
+    fn clone(&self) -> Self {
+        BarrierTerms::default()
+    }
 }
 
 /// A mollified pair of a [`ContactBarrier`]: its index, the mollifier's force term
@@ -115,7 +151,7 @@ pub struct ContactBarrier {
 /// `κ Ψ m′ ∇²s`, `s = ‖u‖²`, `u = e_a × e_b`) the weight and the edges; for the exact product
 /// (`solver.contact.exact_hessian`) also the factors of the other terms.
 #[derive(Clone, Copy, Debug)]
-struct MollifiedPair {
+pub(super) struct MollifiedPair {
     pair: u32,
     gradient: [Vec3; 4],
     weight: Real,
@@ -349,7 +385,14 @@ impl ContactBarrier {
     /// summed in pair order, and every term of the mollified pairs' mollifier.
     fn add_exact_product(&self, model: &Model, p: &[Vec3], hp: &mut [Vec3]) {
         let free = |v: u32| !model.kinematic[v as usize];
-        let terms: Vec<[Vec3; 4]> = (&self.pairs, &self.geometry, &self.first, &self.second)
+        // (into the kept buffer: a fresh one page-faulted in every CG iteration, 47 MB for
+        // the three-layer drop's 492K pairs)
+        let mut terms = self
+            .product_terms
+            .0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        (&self.pairs, &self.geometry, &self.first, &self.second)
             .into_par_iter()
             .zip(self.curvatures.par_iter())
             .map(|((pair, g, &first, &second), curvature)| {
@@ -361,8 +404,8 @@ impl ContactBarrier {
                 [0, 1, 2, 3]
                     .map(|k| g.normal * (second * along * g.coefficients[k]) + bent[k] * first)
             })
-            .collect();
-        for (pair, t) in self.pairs.iter().zip(&terms) {
+            .collect_into_vec(&mut terms);
+        for (pair, t) in self.pairs.iter().zip(terms.iter()) {
             for (&v, t) in pair.vertices.iter().zip(t) {
                 if free(v) {
                     hp[v as usize] += *t;
@@ -564,18 +607,11 @@ impl SelfContact {
         let near = self.pairs_within(y, |p| p.barrier.reach(), false);
         let (pairs, rest, gap) = (&self.pairs, &model.rest_positions, self.inner_gap);
         let exact = self.params.exact_hessian;
-        // (the pair, its geometry and curvature, m κ Ψ′, m κ Ψ″, m κ Ψ, the mollified pair)
-        type Term = (
-            ContactPair,
-            (PairGeometry, Option<DistanceCurvature>),
-            Real,
-            Real,
-            Real,
-            Option<MollifiedPair>,
-        );
-        let terms: Vec<Term> = near
-            .par_iter()
-            .filter_map(|&i| {
+        // the buffer is kept across iterations: a fresh one of some hundred bytes per pair
+        // within reach page-faulted in every Newton iteration of the three-layer drop
+        let mut terms = std::mem::take(&mut self.barrier_terms.0);
+        near.par_iter()
+            .map(|&i| {
                 let p = pairs[i as usize];
                 let (g, curvature) = if exact {
                     let (g, c) = p.geometry_and_curvature(y);
@@ -606,7 +642,7 @@ impl SelfContact {
                     }
                 })
             })
-            .collect();
+            .collect_into_vec(&mut terms);
         out.pairs.clear();
         out.geometry.clear();
         out.first.clear();
@@ -614,7 +650,7 @@ impl SelfContact {
         out.mollified.clear();
         out.curvatures.clear();
         out.energy = 0.0;
-        for (p, (g, curvature), first, second, energy, mollified) in terms {
+        for &(p, (g, curvature), first, second, energy, mollified) in terms.iter().flatten() {
             if let Some(mut mollified) = mollified {
                 mollified.pair = out.pairs.len() as u32;
                 out.mollified.push(mollified);
@@ -626,6 +662,7 @@ impl SelfContact {
             out.second.push(second);
             out.energy += energy;
         }
+        self.barrier_terms.0 = terms;
         self.active_pairs = out.pairs.len();
         self.timings.local += clock.elapsed().as_secs_f64();
     }
