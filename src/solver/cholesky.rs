@@ -32,6 +32,13 @@ type Scalar = f32;
 /// and solved no faster on drop2500's 7,500 unknowns).
 const PAR: Par = Par::Seq;
 
+/// The nested dissection is taken where its factor has at most this fraction of AMD's
+/// nonzeros. A dissection that fills only a little less ran slower, factor and solves alike:
+/// cloth-over-ball (2.47M against 2.60M nonzeros, fewer flops too) 6–18 % slower in two pairs
+/// of runs, drop2500 (1.530M against 1.535M) the same or slower; the skirts (13.1M against
+/// 19.7M, 1.18M against 1.41M) 1.1–1.46× faster (docs/scenes.md).
+const DISSECTION_FILL: f64 = 0.9;
+
 /// Which fill-reducing ordering a factor was built on ([`SparseCholesky::new`]).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Ordering {
@@ -65,9 +72,14 @@ pub struct SparseCholesky {
 
 impl SparseCholesky {
     /// The symbolic analysis of `matrix`'s pattern under AMD and under the block graph's
-    /// nested dissection, keeping the one whose factor has fewer nonzeros; `None` if faer
-    /// refuses both (out of memory).
+    /// nested dissection, keeping the dissection where its factor has at most
+    /// [`DISSECTION_FILL`] of AMD's nonzeros; `None` if faer refuses both (out of memory).
     pub fn new(matrix: &BlockCsr) -> Option<SparseCholesky> {
+        Self::with_dissection_fill(matrix, DISSECTION_FILL)
+    }
+
+    /// [`Self::new`] with the dissection taken where its fill is at most `fill` of AMD's.
+    fn with_dissection_fill(matrix: &BlockCsr, fill: f64) -> Option<SparseCholesky> {
         let rows = matrix.rows();
         let n = 3 * rows;
         let (mut col_ptr, mut row_idx, mut source) = (vec![0], Vec::new(), Vec::new());
@@ -97,8 +109,8 @@ impl SparseCholesky {
         let analyse = |ordering: SymmetricOrdering<'_, usize>| {
             factorize_symbolic_cholesky(pattern, Side::Upper, ordering, Default::default()).ok()
         };
-        // the ordering that fills less: AMD, or the block graph's nested dissection with each
-        // vertex's three unknowns kept together ([`super::ordering`])
+        // AMD, or the block graph's nested dissection with each vertex's three unknowns kept
+        // together ([`super::ordering`]) where it fills clearly less
         let amd = analyse(SymmetricOrdering::Amd);
         let dissected = nested_dissection(matrix).and_then(|order| {
             let forward: Vec<usize> = order.iter().flat_map(|&v| 3 * v..3 * v + 3).collect();
@@ -111,7 +123,9 @@ impl SparseCholesky {
             )))
         });
         let (symbolic, ordering) = match (amd, dissected) {
-            (Some(a), Some(d)) if d.len_val() < a.len_val() => (d, Ordering::NestedDissection),
+            (Some(a), Some(d)) if (d.len_val() as f64) <= fill * a.len_val() as f64 => {
+                (d, Ordering::NestedDissection)
+            }
             (Some(a), _) => (a, Ordering::Amd),
             (None, Some(d)) => (d, Ordering::NestedDissection),
             (None, None) => return None,
@@ -290,35 +304,36 @@ mod tests {
         }
     }
 
-    /// On a long wrapped strip the nested dissection fills less than AMD, the factor takes it,
-    /// and its solve is that of the unpermuted system.
+    /// On a wrapped strip the factor solves the unpermuted system under either ordering, and
+    /// keeps AMD where the dissection fills less by less than the margin (this strip: 0.96 of
+    /// AMD's nonzeros).
     #[test]
-    fn a_strip_is_factored_on_its_nested_dissection() {
+    fn a_strip_is_solved_on_either_ordering_and_keeps_amd_within_the_margin() {
         let m = strip_matrix(12, 150);
         let rows = m.rows();
-        let chol = SparseCholesky::new(&m).unwrap();
-        assert_eq!(chol.ordering, Ordering::NestedDissection);
-        let n = 3 * rows;
-        let amd = factorize_symbolic_cholesky(
-            SymbolicSparseColMatRef::new_checked(n, n, &chol.col_ptr, None, &chol.row_idx),
-            Side::Upper,
-            SymmetricOrdering::Amd,
-            Default::default(),
-        )
-        .unwrap();
-        assert!(chol.symbolic.len_val() < amd.len_val());
-        let mut chol = chol;
-        assert!(chol.factorize(&m, |_| Sym3::ZERO));
         let x: Vec<Vec3> = (0..rows)
             .map(|i| Vec3::new((i as Real * 0.3).cos(), 1.0, (i as Real).sin()))
             .collect();
         let mut b = vec![Vec3::ZERO; rows];
         m.multiply(&x, &mut b);
-        let mut solved = vec![Vec3::ZERO; rows];
-        chol.solve(&b, &mut solved);
-        for (s, x) in solved.iter().zip(&x) {
-            assert!((*s - *x).length() < 1e-5 * 2.0, "{s} vs {x}");
+        let mut fills = Vec::new();
+        for (fill, ordering) in [
+            (0.0, Ordering::Amd),
+            (Real::INFINITY, Ordering::NestedDissection),
+        ] {
+            let mut chol = SparseCholesky::with_dissection_fill(&m, fill).unwrap();
+            assert_eq!(chol.ordering, ordering);
+            fills.push(chol.symbolic.len_val() as f64);
+            assert!(chol.factorize(&m, |_| Sym3::ZERO));
+            let mut solved = vec![Vec3::ZERO; rows];
+            chol.solve(&b, &mut solved);
+            for (s, x) in solved.iter().zip(&x) {
+                assert!((*s - *x).length() < 2e-5, "{ordering:?}: {s} vs {x}");
+            }
         }
+        let ratio = fills[1] / fills[0];
+        assert!(ratio < 1.0 && ratio > DISSECTION_FILL, "{ratio}");
+        assert_eq!(SparseCholesky::new(&m).unwrap().ordering, Ordering::Amd);
     }
 
     #[test]
