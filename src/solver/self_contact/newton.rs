@@ -114,7 +114,8 @@ pub struct ContactBarrier {
 }
 
 /// [`ContactBarrier`]'s buffer of per-pair product terms, behind a lock for the products that
-/// take `&self` (uncontended: one product at a time); a clone starts empty (scratch).
+/// take `&self` (uncontended: one product at a time); it keeps the largest size it reached
+/// (96 bytes per pair), and a clone starts empty (scratch).
 #[derive(Debug, Default)]
 struct ProductTerms(Mutex<Vec<[Vec3; 4]>>);
 
@@ -135,8 +136,8 @@ type BarrierTerm = Option<(
     Option<MollifiedPair>,
 )>;
 
-/// [`SelfContact::newton_barrier`]'s buffer of [`BarrierTerm`]s, kept across iterations; a
-/// clone starts empty (its contents are scratch).
+/// [`SelfContact::newton_barrier`]'s buffer of [`BarrierTerm`]s, kept across iterations at the
+/// largest size it reached (one term per pair within reach); a clone starts empty (scratch).
 #[derive(Debug, Default)]
 pub(super) struct BarrierTerms(Vec<BarrierTerm>);
 
