@@ -463,6 +463,7 @@ impl Solver {
         })
     }
 
+    /// The buffers of the split levels' saves of `kind`, one per depth.
     fn split_buffers(&mut self, kind: SplitSave) -> &mut Vec<(State, PersistentState)> {
         match kind {
             SplitSave::Start => &mut self.split_saves,

@@ -5,8 +5,8 @@
 //! separators recursively and orders each separator after the two halves it separates
 //! (George 1973). The paper-size skirt (an annulus of 49 × 292 vertices): nnz(L) 19.7M under
 //! AMD, 13.1M under METIS's multilevel nested dissection (Karypis & Kumar 1998). On square
-//! cloths of a few thousand vertices the two fill alike, so the factor takes whichever fills
-//! less ([`super::cholesky::SparseCholesky::new`]).
+//! cloths of a few thousand vertices the two fill alike, so the factor takes the dissection
+//! only where it fills clearly less ([`super::cholesky::SparseCholesky::new`]).
 //!
 //! The ordering is of the block rows (vertices): each vertex's three unknowns stay together,
 //! which keeps the factor's supernodes whole. METIS orders with its own fixed seed on one

@@ -102,8 +102,9 @@ pub struct SelfContact {
     pub timings: StepTimings,
     /// Pairs within reach after the last local step.
     pub active_pairs: usize,
-    /// `newton_barrier`'s per-pair terms (a buffer kept across iterations).
-    barrier_terms: newton::BarrierTerms,
+    /// `newton_barrier`'s per-pair terms: a buffer kept across iterations at the largest size
+    /// it reached (one term per pair within reach).
+    barrier_terms: Vec<newton::BarrierTerm>,
     /// Whether the last local step's descent moved any vertex.
     pub descent_moved: bool,
 }
@@ -311,7 +312,7 @@ impl SelfContact {
             descent: DescentScratch::default(),
             timings: StepTimings::default(),
             active_pairs: 0,
-            barrier_terms: Default::default(),
+            barrier_terms: Vec::new(),
             descent_moved: false,
         })
     }

@@ -127,7 +127,7 @@ impl Clone for ProductTerms {
 
 /// One pair's terms in [`SelfContact::newton_barrier`]: the pair, its geometry and curvature,
 /// `m κ Ψ′`, `m κ Ψ″`, `m κ Ψ` and the mollified pair (None: beyond its reach).
-type BarrierTerm = Option<(
+pub(super) type BarrierTerm = Option<(
     ContactPair,
     (PairGeometry, Option<DistanceCurvature>),
     Real,
@@ -135,17 +135,6 @@ type BarrierTerm = Option<(
     Real,
     Option<MollifiedPair>,
 )>;
-
-/// [`SelfContact::newton_barrier`]'s buffer of [`BarrierTerm`]s, kept across iterations at the
-/// largest size it reached (one term per pair within reach); a clone starts empty (scratch).
-#[derive(Debug, Default)]
-pub(super) struct BarrierTerms(Vec<BarrierTerm>);
-
-impl Clone for BarrierTerms {
-    fn clone(&self) -> Self {
-        BarrierTerms::default()
-    }
-}
 
 /// A mollified pair of a [`ContactBarrier`]: its index, the mollifier's force term
 /// `κ Ψ m′(s) ∂s/∂y_k`, and for its Hessian term `2 κ Ψ m′ J_uᵀ J_u` (the Gauss–Newton part of
@@ -610,7 +599,7 @@ impl SelfContact {
         let exact = self.params.exact_hessian;
         // the buffer is kept across iterations: a fresh one of some hundred bytes per pair
         // within reach page-faulted in every Newton iteration of the three-layer drop
-        let mut terms = std::mem::take(&mut self.barrier_terms.0);
+        let mut terms = std::mem::take(&mut self.barrier_terms);
         near.par_iter()
             .map(|&i| {
                 let p = pairs[i as usize];
@@ -663,7 +652,7 @@ impl SelfContact {
             out.second.push(second);
             out.energy += energy;
         }
-        self.barrier_terms.0 = terms;
+        self.barrier_terms = terms;
         self.active_pairs = out.pairs.len();
         self.timings.local += clock.elapsed().as_secs_f64();
     }
