@@ -151,6 +151,18 @@ fn resumed_cholesky_run_matches_an_uninterrupted_one_bit_for_bit() {
 }
 
 #[test]
+fn resumed_held_multigrid_run_matches_an_uninterrupted_one_bit_for_bit() {
+    // a held multigrid hierarchy is set up again at each frame's first step, as the factor is
+    compare_two_layer_runs(
+        &[
+            "solver.preconditioner=multigrid",
+            "solver.multigrid_hold=8",
+        ],
+        "held-multigrid",
+    );
+}
+
+#[test]
 fn resumed_twisting_cylinder_matches_bit_for_bit() {
     // (its ci frames have no self-contact pairs yet; the handles' motion and the step's
     // broad phase still carry over)

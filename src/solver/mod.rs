@@ -89,6 +89,10 @@ pub struct SolverParams {
     pub anderson_window: usize,
     /// `newton-pcg`: the preconditioner of its CG.
     pub preconditioner: Preconditioner,
+    /// `newton-pcg` under `"multigrid"`: a hierarchy set up in an earlier step is held, with
+    /// the matrix-free product, until a CG preconditioned by it runs more than this many
+    /// iterations (and at each output frame's first step); 0: set up at every step.
+    pub multigrid_hold: usize,
     /// `newton-pcg`: a step that ends above the force tolerance is taken again from its start
     /// as two steps of h/2, each split again where it ends unsolved, at most this many times
     /// deep (0: off; [`Solver::step`]).
@@ -98,7 +102,8 @@ pub struct SolverParams {
     /// Where the steps run (`cpu`, `gpu`, `auto`; [`crate::gpu`]); `--backend` overrides it.
     pub backend: crate::gpu::Backend,
     /// Steps per output frame (set from the scene, not a key; 0: unknown): `newton-pcg`'s
-    /// Cholesky factor, kept across steps, is refreshed at each frame's first step.
+    /// Cholesky factor (and held multigrid hierarchy), kept across steps, is refreshed at each
+    /// frame's first step.
     #[serde(skip)]
     pub frame_steps: usize,
 }
@@ -119,6 +124,7 @@ impl Default for SolverParams {
             chebyshev_delay: 10,
             anderson_window: 5,
             preconditioner: Preconditioner::default(),
+            multigrid_hold: 0,
             split_unsolved: 3,
             descent_step: 1.0,
             backend: crate::gpu::Backend::Cpu,
@@ -803,8 +809,8 @@ impl Solver {
         }
         let method = self.params.method;
         self.acceleration.newton_initial_gradient = 0.0;
-        // the Cholesky factor is refreshed at each output frame's first step (where a run
-        // resumes: its checkpoints are written at frames)
+        // the Cholesky factor (and a held multigrid hierarchy) is refreshed at each output
+        // frame's first step (where a run resumes: its checkpoints are written at frames)
         let index = (state.time / self.params.time_step).round() as usize;
         let frames = self.params.frame_steps;
         self.newton

@@ -19,7 +19,10 @@
 //!   frame's first step), so a step whose factor is not due assembles nothing: its CG is
 //!   preconditioned by the held factor and its product is the matrix-free one, the iterate's
 //!   exact Hessian (the default skirt: 357–425 → 262–267 ms per frame; cloth-over-ball 5.00
-//!   → 4.67 Newton iterations per step, 162 → 104 assemblies in 120 steps). Forcing term
+//!   → 4.67 Newton iterations per step, 162 → 104 assemblies in 120 steps). With
+//!   `solver.multigrid_hold` > 0 the multigrid hierarchy is held the same way, until a CG
+//!   preconditioned by it runs more than that many iterations (a falling cloth's steps keep
+//!   their CG iterations with an earlier step's hierarchy, and skip the assembly). Forcing term
 //!   (Eisenstat–Walker): `‖r − (M + h² H) p‖ ≤ min(½, √(‖r‖/‖r₀‖)) ‖r‖` with `r₀` the step's first residual.
 //! - Obstacles: in the potential, as the log barrier of [`super::obstacle_barrier`] (energy,
 //!   gradient and a PSD 3×3 Hessian block per vertex, the block also in the preconditioner);
@@ -128,8 +131,12 @@ pub struct NewtonScratch {
     /// What preconditions CG once the step's system is assembled (`set_up_assembled`).
     assembled_by: AssembledPreconditioner,
     /// Whether the next set-up factorizes again: the factor is kept across set-ups and steps
-    /// until a CG preconditioned by it runs more than [`REFACTOR_CG`] iterations.
+    /// until a CG preconditioned by it runs more than [`REFACTOR_CG`] iterations; a held
+    /// multigrid hierarchy likewise is set up again at the next step (`solver.multigrid_hold`).
     factor_due: bool,
+    /// Whether a multigrid hierarchy set up in an earlier step is held (`solver.multigrid_hold`
+    /// > 0 under `"multigrid"`; set at each iteration from the parameters).
+    hold_multigrid: bool,
     /// Whether `assembly` and `multigrid` hold this step's system (set up in this step): then
     /// CG is preconditioned by the cycle and its product is the assembled matrix (module docs);
     /// else the product is matrix-free.
@@ -201,6 +208,7 @@ impl NewtonScratch {
             cholesky: None,
             assembled_by: AssembledPreconditioner::default(),
             factor_due: true,
+            hold_multigrid: false,
             system_assembled: false,
             last_residual: None,
             assemblies: 0,
@@ -224,15 +232,19 @@ impl NewtonScratch {
         self.residual_at_terms = None;
     }
 
-    /// Whether a Cholesky factor is held from an earlier set-up; while the step's system is not
+    /// Whether a preconditioner is held from an earlier set-up — a Cholesky factor, or a
+    /// multigrid hierarchy where [`Self::hold_multigrid`]; while the step's system is not
     /// assembled, CG is then preconditioned by it with the matrix-free product (module docs).
     fn factor_valid(&self) -> bool {
-        self.assembled_by == AssembledPreconditioner::Cholesky
-            && self
+        match self.assembled_by {
+            AssembledPreconditioner::Cholesky => self
                 .cholesky
                 .as_ref()
                 .and_then(Option::as_ref)
-                .is_some_and(|c| c.valid)
+                .is_some_and(|c| c.valid),
+            AssembledPreconditioner::Multigrid => self.hold_multigrid && self.multigrid.is_some(),
+            AssembledPreconditioner::Blocks => false,
+        }
     }
 
     /// Pass B's force residual (largest, mean) if the last pass B ran at `y`.
@@ -455,13 +467,15 @@ impl Solver {
         // cholesky: the same where the factor is due, else the factor kept from an earlier
         // step with the matrix-free product, nothing assembled
         let preconditioner = self.params.preconditioner;
+        s.hold_multigrid =
+            preconditioner == Preconditioner::Multigrid && self.params.multigrid_hold > 0;
         if matches!(
             preconditioner,
             Preconditioner::Multigrid | Preconditioner::Cholesky
         ) && !s.system_assembled
         {
-            // (a held factor: nothing to set up)
-            if preconditioner != Preconditioner::Cholesky || s.factor_due || !s.factor_valid() {
+            // (a held factor or hierarchy: nothing to set up)
+            if s.factor_due || !s.factor_valid() {
                 self.set_up_assembled(s, model, h2);
             }
         }
@@ -637,7 +651,11 @@ impl Solver {
                     *r -= *hp * a;
                 });
             if largest_relative(model, &s.cg_residual, h2) <= target {
-                if k + 1 > REFACTOR_CG {
+                let hold = match s.assembled_by {
+                    AssembledPreconditioner::Multigrid => self.params.multigrid_hold,
+                    _ => REFACTOR_CG,
+                };
+                if k + 1 > hold {
                     s.factor_due = true;
                 }
                 return true;
@@ -1031,6 +1049,51 @@ mod tests {
         });
         assert!(held >= 40, "{held} of 80 steps held the factor");
         assert!(assemblies < 40, "{assemblies} assemblies in 80 steps");
+    }
+
+    /// With `solver.multigrid_hold`, the steps of a cloth landing on the ball (24 × 24 at 1 ms)
+    /// hold an earlier step's hierarchy and assemble nothing, and are solved with about the CG
+    /// iterations of a hierarchy set up at every step (61 of 80 steps held, 9 assemblies
+    /// against 60, 2.47 CG iterations per Newton iteration against 2.14).
+    #[test]
+    fn a_held_multigrid_hierarchy_assembles_nothing_and_keeps_the_cg_iterations() {
+        let run = |hold: &str| {
+            let sets = [
+                "solver.preconditioner=multigrid",
+                "solver.time_step=1e-3",
+                "membrane.mesh.resolution=[24, 24]",
+                "membrane.transform.translate=[0.0, 0.26, 0.0]",
+                hold,
+            ];
+            let (model, mut state, params) = newton_scene("cloth-over-ball", &sets);
+            let tolerance = params.force_tolerance;
+            let mut solver = Solver::new(&model, params, &state);
+            let (mut held, mut assemblies, mut newton, mut cg) = (0, 0, 0, 0);
+            for _ in 0..80 {
+                let report = solver.step(&model, &mut state).unwrap();
+                assert!(report.force_residual <= tolerance, "{hold}: {report:?}");
+                let s = &solver.newton;
+                if s.factor_valid() && !s.system_assembled {
+                    assert_eq!(s.assemblies, 0, "{report:?}");
+                    held += 1;
+                }
+                assemblies += s.assemblies;
+                (newton, cg) = (newton + report.iterations, cg + report.linear_iterations);
+            }
+            (held, assemblies, cg as Real / newton as Real)
+        };
+        let (held, assemblies, cg_held) = run("solver.multigrid_hold=8");
+        let (none, every, cg_every) = run("solver.multigrid_hold=0");
+        assert_eq!(none, 0);
+        assert!(held >= 40, "{held} of 80 steps held the hierarchy");
+        assert!(
+            2 * assemblies < every,
+            "{assemblies} assemblies in 80 steps, {every} without holding"
+        );
+        assert!(
+            cg_held <= 1.25 * cg_every,
+            "CG per Newton iteration {cg_held} held against {cg_every}"
+        );
     }
 
     /// The step's reported force residual, taken from its last pass B where the iterate ended
