@@ -154,10 +154,7 @@ fn resumed_cholesky_run_matches_an_uninterrupted_one_bit_for_bit() {
 fn resumed_held_multigrid_run_matches_an_uninterrupted_one_bit_for_bit() {
     // a held multigrid hierarchy is set up again at each frame's first step, as the factor is
     compare_two_layer_runs(
-        &[
-            "solver.preconditioner=multigrid",
-            "solver.multigrid_hold=8",
-        ],
+        &["solver.preconditioner=multigrid", "solver.multigrid_hold=8"],
         "held-multigrid",
     );
 }

@@ -19,18 +19,17 @@
 //! minimum-norm correction `δθ = −Jᵀ (J Jᵀ)⁻¹ g` with the exact Jacobian (through `K⁻¹` too:
 //! alternating a linear solve with `K(ω)` does not converge). `J` is explicit, one sparse
 //! column per bond; `J Jᵀ` is factorised by a sparse Cholesky (faer: CG needed thousands of
-//! iterations, since `Σ_k g_k = 0` for any weights, which makes `J Jᵀ` Laplacian-like). It
+//! iterations, since `Σ_k g_k = 0` for any weights, which makes `J Jᵀ` Laplacian-like;
+//! `solver::cholesky`'s factor in double precision, with its fill-reducing ordering). It
 //! converges quadratically to rounding (`|g_k|` below 1e-13 of its terms) in 6–9 steps on our
 //! jittered grids. A mesh that is regular to [`REGULAR`] keeps unit weights. The paper's Jacobi
 //! block carries the weights through (`A_ij = h² (ω_ij B_i + ω_ji B_j)`, `solver::kernels`):
 //! with unit blocks the largest eigenvalue of `D⁻¹∂²E` on a 0.49-jittered grid was 3.2 > 2.
 
 use super::build::shape_tensor;
-use crate::math::{outer, Mat3, Real, Vec3};
-use faer::linalg::solvers::SolveCore;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
-use faer::sparse::{SparseColMat, Triplet};
-use faer::{Conj, Mat, Side};
+use crate::math::{outer, Mat3, Real, Sym3, Vec3};
+use crate::solver::assembly::{split_by, BlockCsr};
+use crate::solver::cholesky::SparseCholesky;
 use rayon::prelude::*;
 
 /// The CSR bond structure the weights are computed on.
@@ -156,70 +155,105 @@ impl Jacobian {
     }
 }
 
-/// `J Jᵀ` with `s_k n_k n_kᵀ` added on interior rows (`s_k` its diagonal block's trace: the
-/// tangent solution is unchanged, the normal direction no longer singular) and the identity
-/// on the others, as the upper triangle of a scalar `3N × 3N` matrix in column order.
-fn normal_matrix(graph: &BondGraph, jac: &Jacobian) -> Vec<Triplet<usize, usize, Real>> {
-    let n = graph.positions.len();
-    let mut blocks: std::collections::BTreeMap<(u32, u32), Mat3> = Default::default();
-    for col in &jac.columns {
-        for (k, a) in col {
-            for (l, b) in col.iter().filter(|(l, _)| l >= k) {
-                *blocks.entry((*k, *l)).or_insert(Mat3::ZERO) += outer(*a, *b);
-            }
-        }
-    }
-    for k in 0..n {
-        let entry = blocks.entry((k as u32, k as u32)).or_insert(Mat3::ZERO);
-        if graph.interior[k] {
-            let trace = entry.x_axis.x + entry.y_axis.y + entry.z_axis.z;
-            let nrm = graph.normals[k];
-            *entry += outer(nrm, nrm) * trace.max(Real::MIN_POSITIVE);
-        } else {
-            *entry = Mat3::IDENTITY;
-        }
-    }
-    let mut triplets = Vec::with_capacity(9 * blocks.len());
-    for (&(k, l), m) in &blocks {
-        for r in 0..3 {
-            for c in 0..3 {
-                let (row, col) = (3 * k as usize + r, 3 * l as usize + c);
-                if row <= col {
-                    triplets.push(Triplet::new(row, col, m.col(c)[r]));
-                }
-            }
-        }
-    }
-    triplets
+/// `J Jᵀ` as 3×3 blocks on its pattern, which the weights do not change (`J`'s columns keep
+/// their entries), with its factor: the pattern, the ordering and the symbolic analysis are
+/// made once, each Gauss–Newton step fills the blocks and factorizes.
+struct NormalSystem {
+    /// `J Jᵀ` (only the blocks on and below the diagonal are filled: what the factor reads).
+    matrix: BlockCsr,
+    /// Row k's terms `(column d, k's entry in column d)`: `by_row[by_row_offsets[k]..]`.
+    by_row_offsets: Vec<usize>,
+    by_row: Vec<(u32, u32)>,
+    /// The factor in double precision (the solve is exact, not a preconditioner).
+    factor: SparseCholesky<f64>,
 }
 
-/// Solves `J Jᵀ μ = g` (tangent `g`, zero off the interior) by a sparse Cholesky
-/// factorisation; `None` where the system is not positive definite.
-/// The symbolic factorisation is made on the first call and kept in `symbolic` (the pattern
-/// of `J` does not change between steps).
+impl NormalSystem {
+    /// The pattern of `J Jᵀ` for `jac`'s columns; `None` where the factor cannot be analysed.
+    fn new(n: usize, jac: &Jacobian) -> Option<NormalSystem> {
+        let mut rows: Vec<Vec<u32>> = (0..n as u32).map(|k| vec![k]).collect();
+        let mut terms: Vec<Vec<(u32, u32)>> = vec![Vec::new(); n];
+        for (d, col) in jac.columns.iter().enumerate() {
+            for (at, (k, _)) in col.iter().enumerate() {
+                rows[*k as usize].extend(col.iter().map(|(l, _)| *l));
+                terms[*k as usize].push((d as u32, at as u32));
+            }
+        }
+        for row in &mut rows {
+            row.sort_unstable();
+            row.dedup();
+        }
+        let matrix = BlockCsr::from_rows(&rows);
+        let factor = SparseCholesky::new(&matrix)?;
+        let mut by_row_offsets = Vec::with_capacity(n + 1);
+        by_row_offsets.push(0);
+        let mut by_row = Vec::new();
+        for t in terms {
+            by_row.extend(t);
+            by_row_offsets.push(by_row.len());
+        }
+        Some(NormalSystem {
+            matrix,
+            by_row_offsets,
+            by_row,
+            factor,
+        })
+    }
+
+    /// Fills `J Jᵀ` with `s_k n_k n_kᵀ` added on interior rows (`s_k` its diagonal block's
+    /// trace: the tangent solution is unchanged, the normal direction no longer singular) and
+    /// the identity on the others, and factorizes it; false where it is not positive definite.
+    fn factorize(&mut self, graph: &BondGraph, jac: &Jacobian) -> bool {
+        let m = &mut self.matrix;
+        let (offsets, columns, diagonal) = (&m.offsets, &m.columns, &m.diagonal);
+        let (by_row_offsets, by_row) = (&self.by_row_offsets, &self.by_row);
+        let mut rows = split_by(&mut m.values, offsets);
+        rows.par_iter_mut().enumerate().for_each(|(k, row)| {
+            row.fill(Mat3::ZERO);
+            let cols = &columns[offsets[k]..offsets[k + 1]];
+            // (k, l) for l ≤ k: Σ over the columns d holding k of a_k(d) b_l(d)ᵀ
+            for &(d, at) in &by_row[by_row_offsets[k]..by_row_offsets[k + 1]] {
+                let col = &jac.columns[d as usize];
+                let a = col[at as usize].1;
+                for (l, b) in col.iter().filter(|(l, _)| *l as usize <= k) {
+                    let slot = cols.binary_search(l).expect("J Jᵀ's pattern");
+                    row[slot] += outer(a, *b);
+                }
+            }
+            let entry = &mut row[diagonal[k] - offsets[k]];
+            if graph.interior[k] {
+                let trace = entry.x_axis.x + entry.y_axis.y + entry.z_axis.z;
+                let nrm = graph.normals[k];
+                *entry += outer(nrm, nrm) * trace.max(Real::MIN_POSITIVE);
+            } else {
+                *entry = Mat3::IDENTITY;
+            }
+        });
+        self.factor.factorize(&self.matrix, |_| Sym3::ZERO)
+    }
+}
+
+/// Solves `J Jᵀ μ = g` (tangent `g`, zero off the interior) by the sparse Cholesky factor of
+/// [`NormalSystem`] (made on the first call and kept in `system`: the pattern of `J` does not
+/// change between steps); `None` where the system is not positive definite.
 fn solve(
     graph: &BondGraph,
     jac: &Jacobian,
     g: &[Vec3],
-    symbolic: &mut Option<SymbolicLlt<usize>>,
+    system: &mut Option<NormalSystem>,
 ) -> Option<Vec<Vec3>> {
-    let dim = 3 * g.len();
-    let matrix = SparseColMat::try_new_from_triplets(dim, dim, &normal_matrix(graph, jac)).ok()?;
-    if symbolic.is_none() {
-        *symbolic = Some(SymbolicLlt::try_new(matrix.symbolic(), Side::Upper).ok()?);
+    if system.is_none() {
+        *system = NormalSystem::new(g.len(), jac);
     }
-    let symbolic = symbolic.clone()?;
-    let llt = Llt::try_new_with_symbolic(symbolic, matrix.as_ref(), Side::Upper).ok()?;
-    let mut rhs = Mat::<Real>::from_fn(dim, 1, |r, _| g[r / 3][r % 3]);
-    llt.solve_in_place_with_conj(Conj::No, rhs.as_mut());
-    let mu: Vec<Vec3> = (0..g.len())
-        .map(|k| {
-            graph.tangent(
-                k,
-                Vec3::new(rhs[(3 * k, 0)], rhs[(3 * k + 1, 0)], rhs[(3 * k + 2, 0)]),
-            )
-        })
-        .collect();
+    let system = system.as_mut()?;
+    if !system.factorize(graph, jac) {
+        return None;
+    }
+    let mut mu = vec![Vec3::ZERO; g.len()];
+    system.factor.solve(g, &mut mu);
+    for (k, m) in mu.iter_mut().enumerate() {
+        *m = graph.tangent(k, *m);
+    }
     mu.iter().all(|m| m.is_finite()).then_some(mu)
 }
 
@@ -244,7 +278,7 @@ pub fn patch_test_weights(graph: &BondGraph, volumes: &[Real]) -> Vec<Real> {
         return w;
     }
     let n = graph.positions.len();
-    let mut symbolic = None;
+    let mut system = None;
     let owner: Vec<usize> = (0..n)
         .flat_map(|v| graph.bonds(v).map(move |_| v))
         .collect();
@@ -263,7 +297,7 @@ pub fn patch_test_weights(graph: &BondGraph, volumes: &[Real]) -> Vec<Real> {
                 .collect(),
         };
         let g: Vec<Vec3> = res.iter().map(|(g, _)| *g).collect();
-        let Some(mu) = solve(graph, &jac, &g, &mut symbolic) else {
+        let Some(mu) = solve(graph, &jac, &g, &mut system) else {
             break;
         };
         let step = jac.transpose_times(&mu);

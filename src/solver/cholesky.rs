@@ -25,8 +25,32 @@ use faer::sparse::linalg::cholesky::{
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side, Spec};
 
-/// The factor's scalar.
-type Scalar = f32;
+/// The factor's scalar: `f32` for CG's preconditioner (the default), `f64` where the factor
+/// solves a system exactly (the patch-test weights' Gauss–Newton steps, `model::weights`).
+pub trait Scalar: faer::traits::RealField + Copy {
+    /// `x` rounded to the scalar.
+    fn from_real(x: Real) -> Self;
+    /// The scalar as a `Real`.
+    fn to_real(self) -> Real;
+}
+
+impl Scalar for f32 {
+    fn from_real(x: Real) -> Self {
+        x as f32
+    }
+    fn to_real(self) -> Real {
+        self as Real
+    }
+}
+
+impl Scalar for f64 {
+    fn from_real(x: Real) -> Self {
+        x
+    }
+    fn to_real(self) -> Real {
+        self
+    }
+}
 
 /// One thread: the same bits on any thread count (two threads factorized 8.0 → 9.0 ms
 /// and solved no faster on drop2500's 7,500 unknowns).
@@ -48,12 +72,12 @@ pub enum Ordering {
     NestedDissection,
 }
 
-/// The factor of one assembled pattern (module docs).
-pub struct SparseCholesky {
+/// The factor of one assembled pattern (module docs), in single precision unless `T` says.
+pub struct SparseCholesky<T: Scalar = f32> {
     /// The scalar upper triangle of `A` in compressed columns (`3 × rows` columns).
     col_ptr: Vec<usize>,
     row_idx: Vec<usize>,
-    values: Vec<Scalar>,
+    values: Vec<T>,
     /// For each scalar value: its block entry in the `BlockCsr` and the position within the
     /// block's column-major array.
     source: Vec<(u32, u8)>,
@@ -63,23 +87,23 @@ pub struct SparseCholesky {
     symbolic: SymbolicCholesky<usize>,
     /// The fill-reducing ordering the factor was built on.
     pub ordering: Ordering,
-    factor: Vec<Scalar>,
+    factor: Vec<T>,
     /// Whether `factor` holds a factorization (false after one met a non-positive pivot).
     pub valid: bool,
     scratch: MemBuffer,
-    rhs: Vec<Scalar>,
+    rhs: Vec<T>,
 }
 
-impl SparseCholesky {
+impl<T: Scalar> SparseCholesky<T> {
     /// The symbolic analysis of `matrix`'s pattern under AMD and under the block graph's
     /// nested dissection, keeping the dissection where its factor has at most
     /// [`DISSECTION_FILL`] of AMD's nonzeros; `None` if faer refuses both (out of memory).
-    pub fn new(matrix: &BlockCsr) -> Option<SparseCholesky> {
+    pub fn new(matrix: &BlockCsr) -> Option<SparseCholesky<T>> {
         Self::with_dissection_fill(matrix, DISSECTION_FILL)
     }
 
     /// [`Self::new`] with the dissection taken where its fill is at most `fill` of AMD's.
-    fn with_dissection_fill(matrix: &BlockCsr, fill: f64) -> Option<SparseCholesky> {
+    fn with_dissection_fill(matrix: &BlockCsr, fill: f64) -> Option<SparseCholesky<T>> {
         let rows = matrix.rows();
         let n = 3 * rows;
         let (mut col_ptr, mut row_idx, mut source) = (vec![0], Vec::new(), Vec::new());
@@ -130,15 +154,15 @@ impl SparseCholesky {
             (None, Some(d)) => (d, Ordering::NestedDissection),
             (None, None) => return None,
         };
-        let params = Spec::<LltParams, Scalar>::default();
+        let params = Spec::<LltParams, T>::default();
         let scratch = MemBuffer::try_new(StackReq::any_of(&[
-            symbolic.factorize_numeric_llt_scratch::<Scalar>(PAR, params),
-            symbolic.solve_in_place_scratch::<Scalar>(1, PAR),
+            symbolic.factorize_numeric_llt_scratch::<T>(PAR, params),
+            symbolic.solve_in_place_scratch::<T>(1, PAR),
         ]))
         .ok()?;
         Some(SparseCholesky {
-            values: vec![0.0; row_idx.len()],
-            factor: vec![0.0; symbolic.len_val()],
+            values: vec![T::from_real(0.0); row_idx.len()],
+            factor: vec![T::from_real(0.0); symbolic.len_val()],
             col_ptr,
             row_idx,
             source,
@@ -147,7 +171,7 @@ impl SparseCholesky {
             ordering,
             valid: false,
             scratch,
-            rhs: vec![0.0; n],
+            rhs: vec![T::from_real(0.0); n],
         })
     }
 
@@ -155,13 +179,13 @@ impl SparseCholesky {
     /// (and [`Self::valid`] false) where a pivot is not positive.
     pub fn factorize(&mut self, matrix: &BlockCsr, extra: impl Fn(usize) -> Sym3) -> bool {
         for (v, &(k, e)) in self.values.iter_mut().zip(&self.source) {
-            *v = matrix.values[k as usize].as_ref()[e as usize] as Scalar;
+            *v = T::from_real(matrix.values[k as usize].as_ref()[e as usize]);
         }
         for (j, slots) in self.diagonal.iter().enumerate() {
             let x = extra(j);
             let add = [x.xx, x.xy, x.yy, x.xz, x.yz, x.zz];
             for (&s, a) in slots.iter().zip(add) {
-                self.values[s as usize] += a as Scalar;
+                self.values[s as usize] += T::from_real(a);
             }
         }
         let n = self.rhs.len();
@@ -188,7 +212,7 @@ impl SparseCholesky {
     pub fn solve(&mut self, r: &[Vec3], z: &mut [Vec3]) {
         for (x, r) in self.rhs.chunks_exact_mut(3).zip(r) {
             for (x, r) in x.iter_mut().zip(r.to_array()) {
-                *x = r as Scalar;
+                *x = T::from_real(r);
             }
         }
         let n = self.rhs.len();
@@ -199,7 +223,7 @@ impl SparseCholesky {
             MemStack::new(&mut self.scratch),
         );
         for (z, x) in z.iter_mut().zip(self.rhs.chunks_exact(3)) {
-            *z = Vec3::new(x[0] as Real, x[1] as Real, x[2] as Real);
+            *z = Vec3::new(x[0].to_real(), x[1].to_real(), x[2].to_real());
         }
     }
 }
@@ -277,7 +301,7 @@ mod tests {
     #[test]
     fn the_factor_solves_the_block_system_with_its_extra_diagonal() {
         let m = path_matrix(40);
-        let mut chol = SparseCholesky::new(&m).unwrap();
+        let mut chol = SparseCholesky::<f32>::new(&m).unwrap();
         let extra = |j: usize| Sym3 {
             xx: 1.0 + j as Real * 0.1,
             yy: 2.0,
@@ -321,7 +345,7 @@ mod tests {
             (0.0, Ordering::Amd),
             (Real::INFINITY, Ordering::NestedDissection),
         ] {
-            let mut chol = SparseCholesky::with_dissection_fill(&m, fill).unwrap();
+            let mut chol = SparseCholesky::<f32>::with_dissection_fill(&m, fill).unwrap();
             assert_eq!(chol.ordering, ordering);
             fills.push(chol.symbolic.len_val() as f64);
             assert!(chol.factorize(&m, |_| Sym3::ZERO));
@@ -333,14 +357,17 @@ mod tests {
         }
         let ratio = fills[1] / fills[0];
         assert!(ratio < 1.0 && ratio > DISSECTION_FILL, "{ratio}");
-        assert_eq!(SparseCholesky::new(&m).unwrap().ordering, Ordering::Amd);
+        assert_eq!(
+            SparseCholesky::<f32>::new(&m).unwrap().ordering,
+            Ordering::Amd
+        );
     }
 
     #[test]
     fn an_indefinite_matrix_is_refused() {
         let mut m = path_matrix(10);
         m.values[m.diagonal[4]] = -Mat3::IDENTITY;
-        let mut chol = SparseCholesky::new(&m).unwrap();
+        let mut chol = SparseCholesky::<f32>::new(&m).unwrap();
         assert!(!chol.factorize(&m, |_| Sym3::ZERO));
         assert!(!chol.valid);
     }
