@@ -4,21 +4,23 @@
 //!
 //! Vertex i's energy `W_i` reads its stencil `S_i = {i} ∪ bonds(i)` (the 1-ring: bonds and
 //! fans), so its Gauss–Newton Hessian ([`super::hessian`]) is an `|S_i|×|S_i|` block matrix and
-//! `H` couples each vertex with its 2-ring. The blocks are taken from the matrix-free product
-//! itself: `H_i e_{a,d}` for each stencil vertex a ≠ i and axis d is the product's response
-//! ([`product_response`]) to a unit displacement, gathered at each stencil vertex as
-//! [`product_gather`] gathers it (the same per-bond terms) — so the assembled `A v` equals the
-//! matrix-free product to rounding (tested), with no second copy of the Hessian's algebra; the
-//! column of i itself is minus the sum of the others (a common translation moves no `∇W_i`).
-//! Then each row sums the blocks of the stencils it belongs to, in a fixed order (the same
-//! bits on any thread count).
+//! `H` couples each vertex with its 2-ring. The blocks are written down from the linearised
+//! gradient of [`super::hessian`] (`stencil_blocks`): a unit move of a stencil vertex moves
+//! `F_i` by a rank-two matrix (the bond's and the normal's), and each term of `∇W_i` reads
+//! `dP_i` through one stencil vector, so each block is a few 3×3 products in the singular-value
+//! frame. They equal the matrix-free product's responses to unit displacements to rounding
+//! (tested against [`product_gather`]; 1e-15 of the largest block against the earlier
+//! assembly, which took them as those responses, 3 (|S_i| − 1) per vertex, 1.4× slower:
+//! cloth-over-ball, one thread, 11.5 → 8.3 ms per assembly). The column of i itself is minus
+//! the sum of the others (a common translation moves no `∇W_i`). Then each row sums the blocks
+//! of the stencils it belongs to, in a fixed order (the same bits on any thread count).
 //!
 //! [`product_gather`]: super::hessian::product_gather
 
-use super::hessian::{fan_difference, product_response, ProductInputs, VertexHessian};
-use super::kernels::{through_bond, wing_difference, wing_difference_of, NeighborTerms};
+use super::hessian::VertexHessian;
+use super::kernels::{wing_difference, NeighborTerms};
 use crate::math::{outer, Mat3, Real, Vec3};
-use crate::model::Model;
+use crate::model::{Model, NO_VERTEX};
 use rayon::prelude::*;
 
 /// A sparse matrix of 3×3 blocks in compressed rows (columns sorted per row).
@@ -335,12 +337,65 @@ impl HessianDiagonal {
     }
 }
 
-/// The blocks `∂(∇W_i)_b/∂y_a` for a, b in vertex i's stencil (row b, column a): the
-/// matrix-free product's response ([`product_response`]) to one unit displacement at a time,
-/// whose [`ProductInputs`] are written down directly (module docs).
+/// `[a]ₓ`: `[a]ₓ x = a × x`.
+#[inline(always)]
+fn cross_matrix(a: Vec3) -> Mat3 {
+    Mat3::from_cols(a.cross(Vec3::X), a.cross(Vec3::Y), a.cross(Vec3::Z))
+}
+
+/// `N` with `ℍ̂(û r̂ᵀ) ζ̂ = N û`: the singular-value frame's `ℍ⁺` ([`VertexHessian::apply`])
+/// on a rank-one `dF̂ = û r̂ᵀ`, applied to `ζ̂` (module docs of [`super::hessian`]).
+#[inline(always)]
+fn rank_one_response(h: &VertexHessian, r: Vec3, z: Vec3) -> Mat3 {
+    let p = &h.principal;
+    // the diagonal: `dP̂_aa = Σ_k ℍ_ak û_k r̂_k`, read by ζ̂_a
+    let mut n = [
+        [p.xx * r.x * z.x, p.xy * r.y * z.x, p.xz * r.z * z.x],
+        [p.xy * r.x * z.y, p.yy * r.y * z.y, p.yz * r.z * z.y],
+        [p.xz * r.x * z.z, p.yz * r.y * z.z, p.zz * r.z * z.z],
+    ];
+    // each pair a < b: `dP̂_ab = α x + β y`, `dP̂_ba = β x + α y` with `x = û_a r̂_b`,
+    // `y = û_b r̂_a`, α and β the half sum and half difference of its two modes
+    for (slot, (a, b)) in PAIRS.into_iter().enumerate() {
+        let (ts, td) = (h.twist_sum[slot], h.twist_difference[slot]);
+        let (alpha, beta) = (0.5 * (ts + td), 0.5 * (ts - td));
+        n[a][a] += alpha * r[b] * z[b];
+        n[a][b] += beta * r[a] * z[b];
+        n[b][a] += beta * r[b] * z[a];
+        n[b][b] += alpha * r[a] * z[a];
+    }
+    Mat3::from_cols(
+        Vec3::new(n[0][0], n[1][0], n[2][0]),
+        Vec3::new(n[0][1], n[1][1], n[2][1]),
+        Vec3::new(n[0][2], n[1][2], n[2][2]),
+    )
+}
+
+/// Pairs of principal directions, in the order of [`VertexHessian`]'s `Vec3` slots.
+const PAIRS: [(usize, usize); 3] = [(0, 1), (0, 2), (1, 2)];
+
+/// What a stencil quantity `ζ` (a vector that `dP` is applied to) needs: `Vᵀζ`, and for
+/// bending `S F⁻ᵀ ζ` and `F⁻ᵀ ζ`, with `P_n(ζ)`, the response of `dP ζ` to the normal's move.
+#[derive(Clone, Copy)]
+struct Reader {
+    rotated: Vec3,
+    phi: Vec3,
+    psi: Vec3,
+    normal: Mat3,
+}
+
+/// The blocks `∂(∇W_i)_b/∂y_a` for a, b in vertex i's stencil (row b, column a), written
+/// down from the linearised gradient of [`super::hessian`]. A unit move `e` of the stencil
+/// vertex of bond c moves `dF = e r_cᵀ + (D_c e) r_nᵀ` (`r_c = ω_c K⁻ᵀ ξ_c`, `r_n = w⊥ K⁻ᵀ n̄`,
+/// `D_c e = Π (e × g_c)/|N|` the normal's move, `g_c` the fans' factor), and every term that
+/// vertex i's gradient reads of `dP` is `dP ζ` for a stencil vector ζ (the rows' `K⁻¹ ξ_ji`,
+/// the normal's `K⁻¹ w⊥ n̄`, the centre's `K⁻¹ Σ ω ξ`), linear in `e`:
+/// `dP(e) ζ = Λ_c(ζ) e = [U N(Vᵀr_c, Vᵀζ) Uᵀ + α_c(ζ) C + P_n(ζ) D_c] e` (`N` of
+/// [`rank_one_response`]; `α_c`, `P_n`'s `β C` bending's `(q S − C T) F⁻ᵀ`). The blocks equal the
+/// matrix-free product's responses to unit moves to rounding (tested); the stencil's own
+/// column is minus the sum of the others (a common translation moves no `∇W_i`).
 ///
-/// With `diagonal_only`, `out` has `|S_i|` blocks: `out[a]` is block (a, a) alone (the rows of
-/// the other stencil vertices are not gathered).
+/// With `diagonal_only`, `out` has `|S_i|` blocks: `out[a]` is block (a, a) alone.
 #[allow(clippy::too_many_arguments)]
 fn stencil_blocks(
     model: &Model,
@@ -353,117 +408,129 @@ fn stencil_blocks(
     out: &mut [Mat3],
 ) {
     let bonds = model.bonds(i);
-    let s = bonds.len() + 1;
+    let m = bonds.len();
+    let s = m + 1;
     let h = &hessian[i];
-    let bending = h.inverse_deformation != Mat3::ZERO;
     let yi = y[i];
-    let weight_sum: Real = model.bond_weight[bonds.clone()].iter().sum();
-    // the stencil's own column follows from the others where every row is wanted: `∇W_i` reads
-    // only differences of positions, so a common translation of the stencil moves nothing and
-    // each row's blocks sum to zero (one response in |S_i| saved)
-    let first = if diagonal_only { 0 } else { 1 };
-    // per stencil row (a bond i → b): its reverse bond's rest vector and weight, `y_b − y_i`
-    // weighted, and the wings' difference of y (the same for every column)
-    let rows_of = |row: usize| {
-        let k = bonds.start + row - 1;
-        let (b, back) = (model.bond_neighbor[k] as usize, reverse_bond[k] as usize);
-        let w = model.bond_weight_back[back];
-        let wings = model.bond_wings[back];
-        (
-            model.bond_rest[back],
-            w,
-            (y[b] - yi) * w,
-            wing_difference(y, i, wings),
-            wings,
-        )
-    };
+    let c = neighbors[i].residual_block.to_mat3();
     let g_n = neighbors[i].normal_gradient; // pass A's ∂W_i/∂N_i
-    for column in first..s {
-        // the fans' part of dN for a unit move of the stencil vertex: dN = e × g
-        let g = if column == 0 {
-            h.fan_difference
-        } else {
-            let j = model.bond_neighbor[bonds.start + column - 1];
-            let mut g = Vec3::ZERO;
-            for &[a, b] in &model.fan_pairs[model.fans(i)] {
-                if a == j {
-                    g += y[b as usize] - yi;
-                }
-                if b == j {
-                    g -= y[a as usize] - yi;
-                }
+    let (n, inv) = (h.normal, h.inv_normal_length);
+    let has_normal = inv > 0.0;
+    let (u, ut, vt) = (h.u, h.u.transpose(), h.v.transpose());
+    let kinv = model.inverse_shape_tensor[i];
+    let kinv_t = kinv.transpose();
+    let finv_t = h.inverse_deformation.transpose();
+    let moment = h.bond_moment.to_mat3();
+    let r_n = kinv_t * (model.rest_normals[i] * model.normal_weight[i]);
+    let (r_n_rotated, rho_n) = (vt * r_n, finv_t * r_n);
+    let reader = |zeta: Vec3| {
+        let (rotated, psi) = (vt * zeta, finv_t * zeta);
+        let phi = moment * psi;
+        Reader {
+            rotated,
+            phi,
+            psi,
+            normal: u * rank_one_response(h, r_n_rotated, rotated) * ut + c * rho_n.dot(phi),
+        }
+    };
+    // the stencil rows' readers (`K⁻¹ ξ_ji` of the reverse bond), the normal's and the centre's
+    let rows: Vec<(Reader, Real, Vec3, [u32; 2])> = bonds
+        .clone()
+        .map(|k| {
+            let back = reverse_bond[k] as usize;
+            let w = model.bond_weight_back[back];
+            let wings = model.bond_wings[back];
+            (
+                reader(kinv * model.bond_rest[back]),
+                w,
+                y[model.bond_neighbor[k] as usize] - yi,
+                wings,
+            )
+        })
+        .collect();
+    let normal_reader = reader(kinv * (model.rest_normals[i] * model.normal_weight[i]));
+    let centre_reader = reader(kinv * model.bond_sum[i]);
+    let (fan_cross, g_n_cross) = (cross_matrix(h.fan_difference), cross_matrix(g_n));
+    // the normal's curvature through the stress on it (module docs of `super::hessian`)
+    let stress_normal = (Mat3::from_diagonal(Vec3::splat(n.dot(h.normal_stress)))
+        + outer(n, h.normal_stress))
+        * inv;
+    let projector = (Mat3::IDENTITY - outer(n, n)) * inv;
+    let fans = &model.fan_pairs[model.fans(i)];
+    let pick = |k: u32| if k == NO_VERTEX { i as u32 } else { k };
+    let mut centre_row = Mat3::ZERO;
+    for column in 1..s {
+        let k = bonds.start + column - 1;
+        let (j, w) = (model.bond_neighbor[k], model.bond_weight[k]);
+        let r_c = kinv_t * (model.bond_rest[k] * w);
+        let (r_c_rotated, rho_c) = (vt * r_c, finv_t * r_c);
+        let e_c = y[j as usize] - yi;
+        // the fans' factor of dN (dN = e × g) and their count of j (first minus second)
+        let (mut g, mut count) = (Vec3::ZERO, 0.0);
+        for &[a, b] in fans {
+            if a == j {
+                g += y[b as usize] - yi;
+                count += 1.0;
             }
-            g
-        };
-        // the unit move at the stencil vertex `u`, as `product_gather`'s second derivative of
-        // N reads it (fans' and wings' differences of v)
-        let u = if column == 0 {
-            i as u32
-        } else {
-            model.bond_neighbor[bonds.start + column - 1]
-        };
-        // rows: the diagonal block alone, or (the Gauss–Newton Hessian being symmetric) the
-        // rows from the column's on, the others filled as transposes below
-        let rows = if !diagonal_only {
-            column..s
-        } else if column == 0 {
-            0..0
-        } else {
-            column..column + 1
-        };
-        for (d, e) in Vec3::AXES.into_iter().enumerate() {
-            let inputs = if column == 0 {
-                ProductInputs {
-                    dm_bonds: -outer(e, model.bond_sum[i]),
-                    dv_sum: -e * weight_sum,
-                    t_bonds: if bending {
-                        -outer(e, h.bond_sum)
-                    } else {
-                        Mat3::ZERO
-                    },
-                    dn_sum: e.cross(g),
-                }
-            } else {
-                let k = bonds.start + column - 1;
-                let (j, w) = (model.bond_neighbor[k] as usize, model.bond_weight[k]);
-                ProductInputs {
-                    dm_bonds: outer(e * w, model.bond_rest[k]),
-                    dv_sum: e * w,
-                    t_bonds: if bending {
-                        outer(e * w, y[j] - yi)
-                    } else {
-                        Mat3::ZERO
-                    },
-                    dn_sum: e.cross(g),
-                }
-            };
-            let t = product_response(model, h, &neighbors[i], &inputs, i);
-            let unit = |k: u32| if k == u { e } else { Vec3::ZERO };
-            if !diagonal_only || column == 0 {
-                let fans = fan_difference(model, unit, i);
-                *out[column].col_mut(d) = t.neighbor.self_gradient + fans.cross(g_n);
-            }
-            let n = &t.neighbor;
-            for row in rows.clone() {
-                let (rest, w, dy, wy, wings) = rows_of(row);
-                // v_b − v_i of the unit move
-                let dv = match column {
-                    0 => -e,
-                    c if c == row => e,
-                    _ => Vec3::ZERO,
-                };
-                // as `product_gather` gathers vertex i's terms at b (through M_i and the
-                // residual r̃_ib, the normal N_i, and X_i)
-                let gathered = through_bond(n, rest, w, dv)
-                    + wy.cross(n.normal_gradient)
-                    + wing_difference_of(unit, i, wings).cross(g_n)
-                    + t.residual_matrix * dy;
-                let at = if diagonal_only { row } else { row * s + column };
-                *out[at].col_mut(d) = gathered;
+            if b == j {
+                g -= y[a as usize] - yi;
+                count -= 1.0;
             }
         }
+        let normal_move = if has_normal {
+            -(projector * cross_matrix(g))
+        } else {
+            Mat3::ZERO
+        };
+        let lambda = |r: &Reader| {
+            let alpha = rho_c.dot(r.phi) - w * e_c.dot(r.psi);
+            u * rank_one_response(h, r_c_rotated, r.rotated) * ut
+                + c * alpha
+                + r.normal * normal_move
+        };
+        // dg_N = Γ e: the stress's read through the normal, and the normal's curvature
+        let gamma = if has_normal {
+            projector * lambda(&normal_reader)
+                - stress_normal * normal_move
+                - outer(g_n, g.cross(n)) * inv
+        } else {
+            Mat3::ZERO
+        };
+        // bending's `X_i`: `q x = C [(ρ_c·x) I + (ρ_n·x) D_c] e`
+        let q = |x: Vec3| {
+            c * (Mat3::from_diagonal(Vec3::splat(rho_c.dot(x))) + normal_move * rho_n.dot(x))
+        };
+        // the centre's row: `−dg Σ ω ξ − C ω e + X_i Σ ω e + fans' N × g_N`
+        let centre =
+            -lambda(&centre_reader) - c * w + q(h.bond_sum) + fan_cross * gamma - g_n_cross * count;
+        if diagonal_only {
+            centre_row += centre;
+        } else {
+            out[column] = centre;
+        }
+        let wanted = if diagonal_only {
+            column..column + 1
+        } else {
+            column..s
+        };
+        for row in wanted {
+            let (reader, w_r, e_r, wings) = &rows[row - 1];
+            // the wings' difference of the unit move
+            let sigma = (pick(wings[0]) == j) as i32 as Real - (pick(wings[1]) == j) as i32 as Real;
+            let wing_y = wing_difference(y, i, *wings);
+            let mut block = -(lambda(reader) * *w_r) + cross_matrix(wing_y) * gamma
+                - g_n_cross * sigma
+                - q(*e_r * *w_r);
+            if row == column {
+                block += c * *w_r;
+            }
+            let at = if diagonal_only { row } else { row * s + column };
+            out[at] = block;
+        }
     }
-    if !diagonal_only {
+    if diagonal_only {
+        out[0] = -centre_row;
+    } else {
         for column in 1..s {
             for row in column + 1..s {
                 out[column * s + row] = out[row * s + column].transpose();
