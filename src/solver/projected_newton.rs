@@ -132,7 +132,8 @@ pub struct NewtonScratch {
     assembled_by: AssembledPreconditioner,
     /// Whether the next set-up factorizes again: the factor is kept across set-ups and steps
     /// until a CG preconditioned by it runs more than [`REFACTOR_CG`] iterations; a held
-    /// multigrid hierarchy likewise is set up again at the next step (`solver.multigrid_hold`).
+    /// multigrid hierarchy likewise until one runs more than `solver.multigrid_hold`. A step
+    /// that holds it then sets up at its next iteration, one that set up at its next step.
     factor_due: bool,
     /// Whether a multigrid hierarchy set up in an earlier step is held (`solver.multigrid_hold`
     /// > 0 under `"multigrid"`; set at each iteration from the parameters).
