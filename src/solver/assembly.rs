@@ -106,18 +106,23 @@ fn fill_stencils(
     diagonal_only: bool,
 ) {
     let mut blocks = split_by(local, offsets);
-    blocks.par_iter_mut().enumerate().for_each(|(i, out)| {
-        stencil_blocks(
-            model,
-            y,
-            hessian,
-            neighbors,
-            reverse_bond,
-            i,
-            diagonal_only,
-            out,
-        );
-    });
+    // (each thread's rows buffer kept across its vertices)
+    blocks
+        .par_iter_mut()
+        .enumerate()
+        .for_each_init(Vec::new, |rows, (i, out)| {
+            stencil_blocks(
+                model,
+                y,
+                hessian,
+                neighbors,
+                reverse_bond,
+                i,
+                diagonal_only,
+                rows,
+                out,
+            );
+        });
 }
 
 /// `data` split at `offsets` (`offsets[0] = 0`, last = `data.len()`).
@@ -374,6 +379,18 @@ fn rank_one_response(h: &VertexHessian, r: Vec3, z: Vec3) -> Mat3 {
 /// Pairs of principal directions, in the order of [`VertexHessian`]'s `Vec3` slots.
 const PAIRS: [(usize, usize); 3] = [(0, 1), (0, 2), (1, 2)];
 
+/// A stencil row b (the bond i → b) in [`stencil_blocks`]: the reader of its reverse bond's
+/// `K⁻¹ ξ_bi`, the reverse bond's weight ω, `ω (y_b − y_i)`, `[y_k₊ − y_k₋]ₓ` of its wings and
+/// the wings.
+#[derive(Clone, Copy)]
+struct StencilRow {
+    reader: Reader,
+    weight: Real,
+    weighted_bond: Vec3,
+    wing_cross: Mat3,
+    wings: [u32; 2],
+}
+
 /// What a stencil quantity `ζ` (a vector that `dP` is applied to) needs: `Vᵀζ`, and for
 /// bending `S F⁻ᵀ ζ` and `F⁻ᵀ ζ`, with `P_n(ζ)`, the response of `dP ζ` to the normal's move.
 #[derive(Clone, Copy)]
@@ -395,7 +412,8 @@ struct Reader {
 /// matrix-free product's responses to unit moves to rounding (tested); the stencil's own
 /// column is minus the sum of the others (a common translation moves no `∇W_i`).
 ///
-/// With `diagonal_only`, `out` has `|S_i|` blocks: `out[a]` is block (a, a) alone.
+/// With `diagonal_only`, `out` has `|S_i|` blocks: `out[a]` is block (a, a) alone. `rows` is
+/// scratch.
 #[allow(clippy::too_many_arguments)]
 fn stencil_blocks(
     model: &Model,
@@ -405,6 +423,7 @@ fn stencil_blocks(
     reverse_bond: &[u32],
     i: usize,
     diagonal_only: bool,
+    rows: &mut Vec<StencilRow>,
     out: &mut [Mat3],
 ) {
     let bonds = model.bonds(i);
@@ -421,7 +440,8 @@ fn stencil_blocks(
     let kinv_t = kinv.transpose();
     let finv_t = h.inverse_deformation.transpose();
     let moment = h.bond_moment.to_mat3();
-    let r_n = kinv_t * (model.rest_normals[i] * model.normal_weight[i]);
+    let rest_normal = model.rest_normals[i] * model.normal_weight[i];
+    let r_n = kinv_t * rest_normal;
     let (r_n_rotated, rho_n) = (vt * r_n, finv_t * r_n);
     let reader = |zeta: Vec3| {
         let (rotated, psi) = (vt * zeta, finv_t * zeta);
@@ -434,21 +454,20 @@ fn stencil_blocks(
         }
     };
     // the stencil rows' readers (`K⁻¹ ξ_ji` of the reverse bond), the normal's and the centre's
-    let rows: Vec<(Reader, Real, Vec3, [u32; 2])> = bonds
-        .clone()
-        .map(|k| {
-            let back = reverse_bond[k] as usize;
-            let w = model.bond_weight_back[back];
-            let wings = model.bond_wings[back];
-            (
-                reader(kinv * model.bond_rest[back]),
-                w,
-                y[model.bond_neighbor[k] as usize] - yi,
-                wings,
-            )
-        })
-        .collect();
-    let normal_reader = reader(kinv * (model.rest_normals[i] * model.normal_weight[i]));
+    rows.clear();
+    rows.extend(bonds.clone().map(|k| {
+        let back = reverse_bond[k] as usize;
+        let weight = model.bond_weight_back[back];
+        let wings = model.bond_wings[back];
+        StencilRow {
+            reader: reader(kinv * model.bond_rest[back]),
+            weight,
+            weighted_bond: (y[model.bond_neighbor[k] as usize] - yi) * weight,
+            wing_cross: cross_matrix(wing_difference(y, i, wings)),
+            wings,
+        }
+    }));
+    let normal_reader = reader(kinv * rest_normal);
     let centre_reader = reader(kinv * model.bond_sum[i]);
     let (fan_cross, g_n_cross) = (cross_matrix(h.fan_difference), cross_matrix(g_n));
     // the normal's curvature through the stress on it (module docs of `super::hessian`)
@@ -514,15 +533,15 @@ fn stencil_blocks(
             column..s
         };
         for row in wanted {
-            let (reader, w_r, e_r, wings) = &rows[row - 1];
+            let r = &rows[row - 1];
             // the wings' difference of the unit move
-            let sigma = (pick(wings[0]) == j) as i32 as Real - (pick(wings[1]) == j) as i32 as Real;
-            let wing_y = wing_difference(y, i, *wings);
-            let mut block = -(lambda(reader) * *w_r) + cross_matrix(wing_y) * gamma
+            let sigma =
+                (pick(r.wings[0]) == j) as i32 as Real - (pick(r.wings[1]) == j) as i32 as Real;
+            let mut block = -(lambda(&r.reader) * r.weight) + r.wing_cross * gamma
                 - g_n_cross * sigma
-                - q(*e_r * *w_r);
+                - q(r.weighted_bond);
             if row == column {
-                block += c * *w_r;
+                block += c * r.weight;
             }
             let at = if diagonal_only { row } else { row * s + column };
             out[at] = block;

@@ -991,12 +991,17 @@ mod tests {
 
     /// 80 steps of the ci cloth landing on the ball (obstacle barrier, friction) under
     /// `preconditioner`, each solved; `each` sees the solver and the report after every step.
-    fn land_on_ball(preconditioner: &str, mut each: impl FnMut(&Solver, &StepReport)) {
+    fn land_on_ball(preconditioner: &str, each: impl FnMut(&Solver, &StepReport)) {
         let set = format!("solver.preconditioner={preconditioner}");
-        let (model, mut state, params) = newton_scene(
-            "cloth-over-ball",
+        land_on_ball_with(
             &[&set, "membrane.transform.translate=[0.0, 0.255, 0.0]"],
+            each,
         );
+    }
+
+    /// [`land_on_ball`] with the settings `sets`: 80 steps, each solved.
+    fn land_on_ball_with(sets: &[&str], mut each: impl FnMut(&Solver, &StepReport)) {
+        let (model, mut state, params) = newton_scene("cloth-over-ball", sets);
         let tolerance = params.force_tolerance;
         let mut solver = Solver::new(&model, params, &state);
         for _ in 0..80 {
@@ -1066,13 +1071,8 @@ mod tests {
                 "membrane.transform.translate=[0.0, 0.26, 0.0]",
                 hold,
             ];
-            let (model, mut state, params) = newton_scene("cloth-over-ball", &sets);
-            let tolerance = params.force_tolerance;
-            let mut solver = Solver::new(&model, params, &state);
             let (mut held, mut assemblies, mut newton, mut cg) = (0, 0, 0, 0);
-            for _ in 0..80 {
-                let report = solver.step(&model, &mut state).unwrap();
-                assert!(report.force_residual <= tolerance, "{hold}: {report:?}");
+            land_on_ball_with(&sets, |solver, report| {
                 let s = &solver.newton;
                 if s.factor_valid() && !s.system_assembled {
                     assert_eq!(s.assemblies, 0, "{report:?}");
@@ -1080,7 +1080,7 @@ mod tests {
                 }
                 assemblies += s.assemblies;
                 (newton, cg) = (newton + report.iterations, cg + report.linear_iterations);
-            }
+            });
             (held, assemblies, cg as Real / newton as Real)
         };
         let (held, assemblies, cg_held) = run("solver.multigrid_hold=8");

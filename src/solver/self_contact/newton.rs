@@ -87,7 +87,6 @@ use crate::math::{Real, Sym3, Vec3};
 use crate::model::Model;
 use crate::solver::obstacle_barrier::{friction_profile, STATIC_SPEED};
 use rayon::prelude::*;
-use std::sync::Mutex;
 use std::time::Instant;
 
 /// The pairs within their barrier's reach at an iterate and their terms (module docs).
@@ -109,20 +108,9 @@ pub struct ContactBarrier {
     pub exact_product: bool,
     /// `Σ m_p κ_p Ψ(d_p)`.
     pub energy: Real,
-    /// The exact product's per-pair terms (a buffer kept across products).
-    product_terms: ProductTerms,
-}
-
-/// [`ContactBarrier`]'s buffer of per-pair product terms, behind a lock for the products that
-/// take `&self` (uncontended: one product at a time); it keeps the largest size it reached
-/// (96 bytes per pair), and a clone starts empty (scratch).
-#[derive(Debug, Default)]
-struct ProductTerms(Mutex<Vec<[Vec3; 4]>>);
-
-impl Clone for ProductTerms {
-    fn clone(&self) -> Self {
-        ProductTerms::default()
-    }
+    /// The exact product's per-pair terms: a buffer kept across products at the largest size
+    /// it reached (96 bytes per pair).
+    product_terms: Vec<[Vec3; 4]>,
 }
 
 /// One pair's terms in [`SelfContact::newton_barrier`]: the pair, its geometry and curvature,
@@ -363,7 +351,7 @@ impl ContactBarrier {
 
     /// `hp += H_contact p` with the exact Hessian where [`ContactBarrier::exact_product`] is
     /// set and available, else the Gauss–Newton one (kinematic rows untouched).
-    pub fn add_product(&self, model: &Model, p: &[Vec3], hp: &mut [Vec3]) {
+    pub fn add_product(&mut self, model: &Model, p: &[Vec3], hp: &mut [Vec3]) {
         if self.exact_product && self.has_exact() {
             self.add_exact_product(model, p, hp);
             return;
@@ -373,15 +361,11 @@ impl ContactBarrier {
 
     /// `hp += H p` with each pair's `κ Ψ″ ∇d ∇dᵀ + κ Ψ′ ∇²d` (module docs), pairs in parallel,
     /// summed in pair order, and every term of the mollified pairs' mollifier.
-    fn add_exact_product(&self, model: &Model, p: &[Vec3], hp: &mut [Vec3]) {
+    fn add_exact_product(&mut self, model: &Model, p: &[Vec3], hp: &mut [Vec3]) {
         let free = |v: u32| !model.kinematic[v as usize];
         // (into the kept buffer: a fresh one page-faulted in every CG iteration, 47 MB for
         // the three-layer drop's 492K pairs)
-        let mut terms = self
-            .product_terms
-            .0
-            .lock()
-            .unwrap_or_else(|e| e.into_inner());
+        let mut terms = std::mem::take(&mut self.product_terms);
         (&self.pairs, &self.geometry, &self.first, &self.second)
             .into_par_iter()
             .zip(self.curvatures.par_iter())
@@ -402,6 +386,7 @@ impl ContactBarrier {
                 }
             }
         }
+        self.product_terms = terms;
         for m in &self.mollified {
             let vertices = self.pairs[m.pair as usize].vertices;
             let d = vertices.map(|v| if free(v) { p[v as usize] } else { Vec3::ZERO });
@@ -830,7 +815,7 @@ mod tests {
     }
 
     /// `vᵀ H v` for the product `add(v, hv)` (`hv += H v`).
-    fn quadratic(add: impl Fn(&[Vec3], &mut [Vec3]), v: &[Vec3]) -> Real {
+    fn quadratic(mut add: impl FnMut(&[Vec3], &mut [Vec3]), v: &[Vec3]) -> Real {
         let mut hv = vec![Vec3::ZERO; v.len()];
         add(v, &mut hv);
         hv.iter().zip(v).map(|(a, b)| a.dot(*b)).sum()
@@ -914,11 +899,11 @@ mod tests {
         for s in &mut approach[n..] {
             *s = Vec3::new(0.0, -1.0, 0.0);
         }
-        let product = |v: &[Vec3], hv: &mut [Vec3]| terms.add_product(&model, v, hv);
-        assert!(quadratic(product, &approach) > 0.0);
+        let mut product = |v: &[Vec3], hv: &mut [Vec3]| terms.add_product(&model, v, hv);
+        assert!(quadratic(&mut product, &approach) > 0.0);
         for seed in 0..5 {
             let random = wave(y.len(), 31 * seed, [1.3, 2.1, 0.7]);
-            assert!(quadratic(product, &random) >= 0.0);
+            assert!(quadratic(&mut product, &random) >= 0.0);
         }
         // the preconditioner's blocks are the product's diagonal blocks (mollified pairs'
         // J_uᵀ J_u term included)
